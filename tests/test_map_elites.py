@@ -207,3 +207,15 @@ def test_bench_diversity_reports_both_methods():
     for key in ("mean_fitness", "mean_pairwise_difference", "distinct_designs", "coverage"):
         assert key in run_["ga"] and key in run_["map_elites"]
     assert {"fitness_ratio", "pairwise_difference_ratio"} <= set(report["average"])
+
+
+def test_bench_diversity_trade_off_keeps_every_pair_apart():
+    res = run("bench", "diversity", "--seeds", "2", "--generations", 3, "-k", 4)
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)["trade_off"]
+    assert [r["threshold"] for r in rows] == [10.0, 15.0, 20.0, 25.0, 30.0]
+    for row in rows:
+        assert 1 <= row["vases"] <= 4
+        if row["vases"] >= 2:  # every pair is at least the threshold apart, so is their mean
+            assert row["mean_pairwise_difference_invariant"] >= row["threshold"]
+        assert {"fitness_ratio", "pairwise_difference_ratio_invariant"} <= set(row)

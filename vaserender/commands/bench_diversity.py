@@ -10,8 +10,13 @@ from ._common import clean_errors
 
 
 def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float = 10.0,
-                    generations: int = 100, emitter: str = "iso_line") -> dict:
+                    generations: int = 100, emitter: str = "iso_line",
+                    trade_off: tuple[float, ...] = (10.0, 15.0, 20.0, 25.0, 30.0)) -> dict:
     """Per seed and on average: fitness and diversity of ``count`` vases from each method.
+
+    ``trade_off``: selection thresholds (orientation-invariant ``D``) at which the same
+    archive is selected again, showing what fitness a more diverse set costs (no extra
+    evaluations).
 
     Both methods use the same weights (table B with one drawn ``few_points`` weight per
     seed) and the same budget: MAP-Elites gets at most the GA's number of evaluations.
@@ -63,8 +68,13 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
                            "archive_cells": qd.cells, "archive_best": float(qd.objective[0]),
                            "archive_distinct_designs": diversity.distinct_designs(
                                diversity.radii_of(qd.elites), threshold=threshold, invariant=True)})
+        sweep = []
+        for t in trade_off:
+            chosen = select(qd, count=count, threshold=t)
+            row = diversity.summary(diversity.radii_of(qd.elites[chosen]), qd.objective[chosen], threshold=t)
+            sweep.append({"threshold": t, **{k: row[k] for k in _SWEEP_KEYS}})
         runs.append({"seed": seed, "few_points_weight": weights.get("few_points"), "ga": ga_summary,
-                     "map_elites": qd_summary, **_ratios(ga_summary, qd_summary)})
+                     "map_elites": qd_summary, **_ratios(ga_summary, qd_summary), "trade_off": sweep})
 
     def mean(method: str, key: str) -> float:
         return float(np.mean([r[method][key] for r in runs]))
@@ -74,6 +84,10 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
     average = {m: {k: mean(m, k) for k in keys} for m in ("ga", "map_elites")}
     average["map_elites"]["archive_coverage"] = mean("map_elites", "archive_coverage")
     ratios = _ratios(average["ga"], average["map_elites"])
+    trade = []
+    for j, t in enumerate(trade_off):
+        row = {k: float(np.mean([r["trade_off"][j][k] for r in runs])) for k in _SWEEP_KEYS}
+        trade.append({"threshold": t, **row, **_ratios(average["ga"], row)})
     return {
         "benchmark": "diversity",
         "set_size": count,
@@ -82,12 +96,16 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
         "map_elites": {**MapElitesParams(emitter=emitter).to_dict(), "iterations": "GA evaluations // (emitters * batch_size)"},
         "seeds": list(seeds),
         "average": {**average, **ratios},
+        "trade_off": trade,
         "target": {"pairwise_difference_ratio_at_least": 2.0, "fitness_ratio_at_least": 0.9,
                    "met": bool(ratios["pairwise_difference_ratio"] >= 2.0 and ratios["fitness_ratio"] >= 0.9),
                    "met_invariant": bool(ratios["pairwise_difference_ratio_invariant"] >= 2.0
                                          and ratios["fitness_ratio"] >= 0.9)},
         "runs": runs,
     }
+
+
+_SWEEP_KEYS = ("vases", "mean_fitness", "mean_pairwise_difference", "mean_pairwise_difference_invariant")
 
 
 def _ratios(ga: dict, qd: dict) -> dict:

@@ -7,15 +7,19 @@ preset once, then renders vase after vase by replacing the mesh's vertices, norm
 and faces through ``mi.traverse`` / ``params.update()``. Nothing is reloaded and no
 kernel is recompiled between images (the kernels only see the mesh through buffers).
 
-Each image takes two passes:
+Each image takes up to three passes:
 
 * the **beauty pass**: a path tracer (depth from the quality preset) through the
-  studio's lights, backdrop and material; with denoising, an ``aov`` integrator
-  around it also returns the albedo and normal guides for Intel Open Image Denoise;
-* the **AOV pass**: a cheap pass over the vase alone that gives its coverage (the
-  object mask and the alpha of ``object`` studios), depth, normals and albedo.
+  studio's lights, backdrop and material;
+* with denoising, the **guide pass**: the same scene seen by a primary-ray ``aov``
+  integrator (its own sensor, ``guide_spp`` independent samples) for the albedo and
+  normal guides of Intel Open Image Denoise. It costs a fraction of a path-traced
+  sample; wrapping the path tracer in an ``aov`` integrator instead made Mitsuba
+  3.9 launch two path-tracing kernels per image, which doubled the beauty pass;
 
-A ``flat`` (silhouette) studio needs only the AOV pass.
+and, when AOVs are asked for, the **AOV pass**: a cheap pass over the vase alone
+that gives its coverage (the object mask and the alpha of ``object`` studios),
+depth, normals and albedo. A ``flat`` (silhouette) studio needs only the AOV pass.
 
 Determinism: box reconstruction filter, a fixed thread count and an explicit seed
 give the same pixels for the same vase, studio, quality and seed.
@@ -340,17 +344,12 @@ def _mesh_object(mi: Any, name: str, arrays: MeshArrays, bsdf: dict[str, Any]) -
 
 
 def beauty_scene_dict(
-    mi: Any, studio: Studio, *, size: int, sampler: str, spp: int, max_depth: int,
-    guides: bool, vase: Any,
+    mi: Any, studio: Studio, *, size: int, sampler: str, spp: int, max_depth: int, vase: Any,
 ) -> dict[str, Any]:
     """The studio's beauty-pass scene as a Mitsuba dict (``vase`` is a mesh object)."""
-    path = {"type": "path", "max_depth": max_depth, "hide_emitters": True}
-    integrator = (
-        {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal", "integrator": path} if guides else path
-    )
     scene: dict[str, Any] = {
         "type": "scene",
-        "integrator": integrator,
+        "integrator": {"type": "path", "max_depth": max_depth, "hide_emitters": True},
         "sensor": _sensor_dict(mi, studio, size, sampler, spp),
         "vase": vase,
     }
@@ -398,9 +397,10 @@ def aov_scene_dict(mi: Any, studio: Studio, *, size: int, sampler: str, spp: int
 class _Denoiser:
     """Intel Open Image Denoise on the CPU, with albedo and normal guides; one filter reused."""
 
-    def __init__(self, quality: str, threads: int):
+    def __init__(self, quality: str, threads: int, guides: bool = True):
         import pyoidn
 
+        self.guides = guides
         self._oidn = pyoidn
         self.device = pyoidn.Device()
         self.device.set_int("numThreads", int(threads))
@@ -416,23 +416,27 @@ class _Denoiser:
         )
         self._shape: tuple[int, ...] | None = None
 
-    def __call__(self, color: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    def __call__(self, color: np.ndarray, albedo: np.ndarray | None = None,
+                 normal: np.ndarray | None = None) -> np.ndarray:
+        """Denoised ``(h, w, 3)`` linear RGB; ``albedo`` and ``normal`` when built with guides."""
         p = self._oidn
         if self._shape != color.shape:
             self.color = np.zeros(color.shape, np.float32)
-            self.albedo = np.zeros(color.shape, np.float32)
-            self.normal = np.zeros(color.shape, np.float32)
             self.output = np.zeros(color.shape, np.float32)
             f = self.filter
             f.set_image(p.OIDN_IMAGE_COLOR, self.color, p.OIDN_FORMAT_FLOAT3)
-            f.set_image(p.OIDN_IMAGE_ALBEDO, self.albedo, p.OIDN_FORMAT_FLOAT3)
-            f.set_image(p.OIDN_IMAGE_NORMAL, self.normal, p.OIDN_FORMAT_FLOAT3)
+            if self.guides:
+                self.albedo = np.zeros(color.shape, np.float32)
+                self.normal = np.zeros(color.shape, np.float32)
+                f.set_image(p.OIDN_IMAGE_ALBEDO, self.albedo, p.OIDN_FORMAT_FLOAT3)
+                f.set_image(p.OIDN_IMAGE_NORMAL, self.normal, p.OIDN_FORMAT_FLOAT3)
             f.set_image(p.OIDN_IMAGE_OUTPUT, self.output, p.OIDN_FORMAT_FLOAT3)
             f.commit()
             self._shape = color.shape
-        np.copyto(self.color, np.maximum(color, 0.0))
-        np.copyto(self.albedo, np.clip(albedo, 0.0, 1.0))
-        np.copyto(self.normal, np.clip(normal, -1.0, 1.0))
+        np.maximum(color, 0.0, out=self.color)
+        if self.guides:
+            np.clip(albedo, 0.0, 1.0, out=self.albedo)
+            np.clip(normal, -1.0, 1.0, out=self.normal)
         self.filter.execute()
         err = self.device.get_error()
         if err:
@@ -481,7 +485,9 @@ class Renderer:
         self.denoise = quality.denoise if denoise is None else denoise
         if not studio.shaded:
             self.denoise = "none"
-        self._denoiser = _Denoiser(self.denoise, self.threads) if self.denoise != "none" else None
+        self._denoiser = (
+            _Denoiser(self.denoise, self.threads, guides=quality.guide_spp > 0) if self.denoise != "none" else None
+        )
 
         vase_bsdf = _vase_bsdf(studio)
         self._aov_mesh = _placeholder_mesh(mi, "vase", {"type": "diffuse", "reflectance": _rgb(studio.material.colour)})
@@ -495,10 +501,13 @@ class Renderer:
             self._scene = mi.load_dict(
                 beauty_scene_dict(
                     mi, studio, size=size, sampler=quality.sampler, spp=self.spp,
-                    max_depth=quality.max_depth, guides=self._denoiser is not None, vase=self._mesh,
+                    max_depth=quality.max_depth, vase=self._mesh,
                 )
             )
             self._params = mi.traverse(self._scene)
+            if self._denoiser is not None and quality.guide_spp > 0:
+                self._guide_sensor = mi.load_dict(_sensor_dict(mi, studio, size, "independent", quality.guide_spp))
+                self._guide_integrator = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"})
 
     # ---------------------------------------------------------------- public
 
@@ -550,9 +559,15 @@ class Renderer:
             rgb = out[..., :3]
             # Without backdrop geometry (and with emitters hidden) alpha is the vase's coverage.
             mask = out[..., 3]
-            if self._denoiser is not None:
-                # Channels: R G B A albedo(3) normal(3), in the order of the aov string.
-                rgb = self._denoiser(np.ascontiguousarray(rgb), out[..., 4:7], out[..., 7:10])
+            if self._denoiser is not None and self._denoiser.guides:
+                # Channels: albedo(3) normal(3), in the order of the aov string.
+                guides = np.array(
+                    mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator, seed=seed),
+                    dtype=np.float32,
+                )
+                rgb = self._denoiser(rgb, guides[..., 0:3], guides[..., 3:6])
+            elif self._denoiser is not None:
+                rgb = self._denoiser(rgb)
             rgb = rgb * np.float32(2.0 ** st.exposure)
         rgba = np.empty(mask.shape + (4,), np.float32)
         backdrop = np.asarray(st.backdrop.colour, np.float32)
@@ -630,8 +645,7 @@ def render_naive(
 
     vase = _mesh_object(mi, "vase", arrays, _vase_bsdf(studio))
     scene = mi.load_dict(
-        beauty_scene_dict(mi, studio, size=size, sampler=sampler, spp=spp, max_depth=max_depth,
-                          guides=False, vase=vase)
+        beauty_scene_dict(mi, studio, size=size, sampler=sampler, spp=spp, max_depth=max_depth, vase=vase)
     )
     out = np.array(mi.render(scene, seed=seed), dtype=np.float32)
     rgba = np.empty(out.shape[:2] + (4,), np.float32)

@@ -137,6 +137,8 @@ class Quality:
         spp: samples per pixel of the beauty pass.
         max_depth: path depth (4 is indistinguishable from 6 for these studios).
         denoise: Intel Open Image Denoise quality, or ``none``.
+        guide_spp: samples per pixel (independent sampler) of the denoiser's albedo and
+            normal guide pass; 0 denoises the colour alone.
         aov_spp: samples per pixel of the separate pass for the mask and the AOVs.
         segments, subdivisions: mesh resolution (around the axis; per profile interval).
         psnr_target: the PSNR (dB) against a 4096-spp reference the preset must reach.
@@ -148,6 +150,7 @@ class Quality:
     spp: int = 16
     max_depth: int = 4
     denoise: str = "none"
+    guide_spp: int = 4
     aov_spp: int = 16
     segments: int = 192
     subdivisions: int = 8
@@ -382,6 +385,7 @@ def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
             spp=r.integer("spp", 16, high=1 << 16),
             max_depth=r.integer("max_depth", 4, low=1, high=64),
             denoise=r.choice("denoise", DENOISE, "none"),
+            guide_spp=r.integer("guide_spp", 4, low=0, high=1 << 12),
             aov_spp=r.integer("aov_spp", 16, high=1 << 12),
             segments=r.integer("segments", 192, low=8, high=4096),
             subdivisions=r.integer("subdivisions", 8, low=1, high=64),

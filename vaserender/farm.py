@@ -92,27 +92,40 @@ class Worker:
         return self._render
 
     def run(self, item: Item, root: str) -> dict[str, Any]:
-        """Render both orientations of ``item`` into ``root``; returns the sidecar and timings."""
-        from .imageio import write_exr, write_png
+        """Render both orientations of ``item`` into ``root``; returns the sidecar and timings.
+
+        The upright image's files are written on a background thread while the
+        inverted one renders; the sidecar is written once every file is on disk.
+        """
+        from concurrent.futures import ThreadPoolExecutor
 
         base = Path(root)
         render = self._renderer()
         start = time.perf_counter()
-        files = {}
-        for orientation, seed in zip(ORIENTATIONS, item.seeds):
-            image = render(item, orientation, seed)
-            png = image_path(item, orientation)
-            write_png(base / png, image)
-            files[png] = sha256_file(base / png)
-            if self.settings.exr:
-                exr = aov_path(item, orientation)
-                write_exr(base / exr, image)
-                files[exr] = sha256_file(base / exr)
+        with ThreadPoolExecutor(max_workers=1) as writer:
+            pending = []
+            for orientation, seed in zip(ORIENTATIONS, item.seeds):
+                image = render(item, orientation, seed)
+                pending.append(writer.submit(self._write, base, item, orientation, image))
+            files = {name: digest for f in pending for name, digest in f.result().items()}
         seconds = time.perf_counter() - start
         sidecar = {"index": item.index, "vase_id": item.vase_id, "files": files}
         write_json(sidecar_path(base, item.index), sidecar)
         self._items += 1
         return {**sidecar, "render_seconds": seconds, "worker": os.getpid()}
+
+    def _write(self, base: Path, item: Item, orientation: str, image: Any) -> dict[str, str]:
+        """Write one image's PNG (and EXR); returns ``{relative path: sha256}``."""
+        from .imageio import write_exr, write_png
+
+        png = image_path(item, orientation)
+        write_png(base / png, image)
+        files = {png: sha256_file(base / png)}
+        if self.settings.exr:
+            exr = aov_path(item, orientation)
+            write_exr(base / exr, image)
+            files[exr] = sha256_file(base / exr)
+        return files
 
 
 # ----------------------------------------------------------------- executors

@@ -20,6 +20,7 @@ Measured (never asserted by a test; ``vaserender bench render`` prints the JSON)
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import platform
 import statistics
@@ -36,22 +37,34 @@ from .studio import Quality, Studio, load_quality, load_studio
 
 #: (label, overrides of the standard preset) tried when ``candidates`` is on.
 CANDIDATES: list[tuple[str, dict[str, Any]]] = [
-    ("orthogonal 4 spp, depth 4", dict(sampler="orthogonal", spp=4, denoise="none")),
-    ("orthogonal 25 spp, depth 4", dict(sampler="orthogonal", spp=25, denoise="none")),
-    ("multijitter 16 spp, depth 4", dict(sampler="multijitter", spp=16, denoise="none")),
-    ("independent 4 spp + OIDN fast, depth 4", dict(sampler="independent", spp=4, denoise="fast")),
-    ("orthogonal 4 spp + OIDN fast, depth 4", dict(sampler="orthogonal", spp=4, denoise="fast")),
-    ("orthogonal 4 spp + OIDN high, depth 4", dict(sampler="orthogonal", spp=4, denoise="high")),
-    ("orthogonal 4 spp + OIDN fast, depth 3", dict(sampler="orthogonal", spp=4, denoise="fast", max_depth=3)),
-    ("orthogonal 9 spp + OIDN high, depth 4", dict(sampler="orthogonal", spp=9, denoise="high")),
-    ("orthogonal 25 spp + OIDN high, depth 4", dict(sampler="orthogonal", spp=25, denoise="high")),
-    ("independent 1 spp + OIDN fast, depth 4", dict(sampler="independent", spp=1, denoise="fast")),
-    ("independent 1 spp + OIDN high, depth 4", dict(sampler="independent", spp=1, denoise="high")),
-    ("independent 2 spp + OIDN high, depth 4", dict(sampler="independent", spp=2, denoise="high")),
-    ("orthogonal 4 spp + OIDN balanced, depth 4", dict(sampler="orthogonal", spp=4, denoise="balanced")),
-    ("orthogonal 49 spp + OIDN high, depth 4", dict(sampler="orthogonal", spp=49, denoise="high")),
-    ("orthogonal 9 spp + OIDN high, depth 6", dict(sampler="orthogonal", spp=9, denoise="high", max_depth=6)),
-    ("orthogonal 49 spp + OIDN high, depth 6", dict(sampler="orthogonal", spp=49, denoise="high", max_depth=6)),
+    ("orthogonal 4 spp, depth 6",
+     dict(sampler="orthogonal", spp=4, denoise="none", max_depth=6)),
+    ("orthogonal 25 spp, depth 6",
+     dict(sampler="orthogonal", spp=25, denoise="none", max_depth=6)),
+    ("independent 1 spp + OIDN fast, no guides, depth 6",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=0, max_depth=6)),
+    ("independent 1 spp + OIDN fast, guides 1 spp, depth 4",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=4)),
+    ("independent 1 spp + OIDN fast, guides 1 spp, depth 6",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=6)),
+    ("independent 1 spp + OIDN fast, guides 4 spp, depth 6",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=4, max_depth=6)),
+    ("independent 1 spp + OIDN high, guides 1 spp, depth 6",
+     dict(sampler="independent", spp=1, denoise="high", guide_spp=1, max_depth=6)),
+    ("independent 2 spp + OIDN fast, guides 1 spp, depth 6",
+     dict(sampler="independent", spp=2, denoise="fast", guide_spp=1, max_depth=6)),
+    ("orthogonal 4 spp + OIDN fast, guides 4 spp, depth 6",
+     dict(sampler="orthogonal", spp=4, denoise="fast", guide_spp=4, max_depth=6)),
+    ("orthogonal 4 spp + OIDN high, guides 4 spp, depth 6",
+     dict(sampler="orthogonal", spp=4, denoise="high", guide_spp=4, max_depth=6)),
+    ("orthogonal 9 spp + OIDN high, guides 16 spp, depth 6",
+     dict(sampler="orthogonal", spp=9, denoise="high", guide_spp=16, max_depth=6)),
+    ("orthogonal 25 spp + OIDN high, guides 16 spp, depth 6",
+     dict(sampler="orthogonal", spp=25, denoise="high", guide_spp=16, max_depth=6)),
+    ("orthogonal 49 spp + OIDN high, guides 16 spp, depth 8",
+     dict(sampler="orthogonal", spp=49, denoise="high", guide_spp=16, max_depth=8)),
+    ("orthogonal 121 spp + OIDN high, guides 16 spp, depth 8",
+     dict(sampler="orthogonal", spp=121, denoise="high", guide_spp=16, max_depth=8)),
 ]
 
 
@@ -71,14 +84,46 @@ def default_cache_dir() -> Path:
     return Path(base) / "vaserender" / "references"
 
 
+#: Mesh resolution of the references: finer than any preset's, so a preset's coarser
+#: mesh counts in its error.
+REFERENCE_SEGMENTS = 192
+REFERENCE_SUBDIVISIONS = 6
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """A converged image and how noisy it still is.
+
+    ``halves``: ``(2, h, w, 4)`` linear means of the even and of the odd passes.
+    ``image`` is their mean; ``noise_mse`` estimates the tone-mapped mean squared
+    error of ``image`` against the noise-free image: the two halves are independent,
+    each twice as noisy as the whole, so ``MSE(half0, half1) = 4 * noise_mse``.
+    """
+
+    halves: np.ndarray
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.halves.mean(axis=0, dtype=np.float64).astype(np.float32)
+
+    @property
+    def noise_mse(self) -> float:
+        from .render import tone_mapped
+
+        a, b = (tone_mapped(h).astype(np.float64) for h in self.halves)
+        return float(np.mean((a - b) ** 2)) / 4.0
+
+
 def reference_image(
     studio: Studio, genotypes: Genotypes, index: int, *, size: int, spp: int, threads: int | None,
     pass_spp: int = 64, max_depth: int = 6, seed: int = 1_000_003, cache_dir: Path | None = None,
-) -> np.ndarray:
-    """A converged ``(h, w, 4)`` linear image: the mean of ``spp / pass_spp`` independent passes.
+) -> Reference:
+    """A converged image: ``spp / pass_spp`` (at least 2) independent passes, kept as two halves.
 
-    With ``cache_dir``, a reference is kept as ``.npy`` under a key of everything it
-    depends on (studio content, vase, size, spp, depth, seed, software) and reused.
+    Independent sampler, path depth ``max_depth``, the mesh at ``REFERENCE_SEGMENTS`` x
+    ``REFERENCE_SUBDIVISIONS``. With ``cache_dir``, a reference is kept as ``.npy`` under
+    a key of everything it depends on (studio content, vase, size, spp, depth, mesh,
+    seed, software) and reused.
     """
     from .io import atomic_path
     from .render import Renderer, check_backend
@@ -87,45 +132,116 @@ def reference_image(
     if cache_dir is not None:
         versions = check_backend(threads)
         key = "-".join([studio.digest(), genotypes[index].ids()[0], str(size), str(spp), str(pass_spp),
-                        str(max_depth), str(seed), versions["mitsuba"], versions["drjit"]])
+                        str(max_depth), f"{REFERENCE_SEGMENTS}x{REFERENCE_SUBDIVISIONS}", str(seed),
+                        versions["mitsuba"], versions["drjit"], "halves"])
         cached = Path(cache_dir) / f"{key}.npy"
         if cached.is_file():
-            return np.load(cached)
-    passes = max(1, spp // pass_spp)
+            return Reference(np.load(cached))
+    passes = max(2, spp // pass_spp)
     quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
-                                  spp=pass_spp, denoise="none", max_depth=max_depth)
-    total = None
+                                  spp=pass_spp, denoise="none", max_depth=max_depth,
+                                  segments=REFERENCE_SEGMENTS, subdivisions=REFERENCE_SUBDIVISIONS)
+    sums = np.zeros((2, size, size, 4), np.float64)
     with Renderer(studio, quality, size=size, threads=threads) as r:
         for p in range(passes):
-            img = r.render(genotypes, index, seed=seed + p).rgba.astype(np.float64)
-            total = img if total is None else total + img
-    image = (total / passes).astype(np.float32)
+            sums[p % 2] += r.render(genotypes, index, seed=seed + p).rgba
+    halves = (sums / np.array([(passes + 1) // 2, passes // 2])[:, None, None, None]).astype(np.float32)
     if cached is not None:
         with atomic_path(cached) as tmp:
             with open(tmp, "wb") as f:
-                np.save(f, image)
-    return image
+                np.save(f, halves)
+    return Reference(halves)
 
 
-def _psnr(rgba: np.ndarray, ref: np.ndarray) -> float:
-    from .render import psnr, tone_mapped
+def _mse(rgba: np.ndarray, ref: Reference) -> float:
+    from .render import tone_mapped
 
-    return round(psnr(tone_mapped(rgba), tone_mapped(ref)), 2)
+    return float(np.mean((tone_mapped(rgba).astype(np.float64) - tone_mapped(ref.image)) ** 2))
 
 
-def _summary(times: Sequence[float]) -> dict[str, float]:
-    steady = list(times[1:]) or list(times)
+def _db(mse: float) -> float:
+    return round(10.0 * math.log10(1.0 / mse), 2) if mse > 0 else float("inf")
+
+
+def _summary(first: float, blocks: Sequence[tuple[float, int]]) -> dict[str, Any]:
+    """Timings: the first image (kernel compilation) alone, then blocks of ``(seconds, images)``."""
+    seconds = sum(t for t, _ in blocks)
+    images = sum(n for _, n in blocks)
+    steady = seconds / images if images else first
     return {
-        "first_image_s": round(times[0], 4),
-        "s_per_image": round(statistics.fmean(steady), 4),
-        "median_s": round(statistics.median(steady), 4),
-        "images_per_s": round(1.0 / statistics.fmean(steady), 3),
+        "first_image_s": round(first, 4),
+        "s_per_image": round(steady, 4),
+        "blocks_s_per_image": [round(t / n, 4) for t, n in blocks if n],
+        "images_per_s": round(1.0 / steady, 3),
     }
+
+
+class _Recipe:
+    """One recipe timed like a farm worker: images rendered back to back, each PNG
+    written on a background thread while the next image renders (as ``vaserender
+    render`` and the farm's workers do), a block's time running until its last file
+    is on disk."""
+
+    def __init__(self, name: str, render: Callable[[int], Any], out_dir: Path,
+                 references: dict[int, Reference]):
+        self.name, self._render, self._out, self._refs = name, render, out_dir, references
+        self.first = 0.0
+        self.blocks: list[tuple[float, int]] = []
+        self.mse: dict[int, float] = {}
+
+    def warm_up(self, index: int) -> None:
+        t = time.perf_counter()
+        self._write(index, self._render(index))
+        self.first = time.perf_counter() - t
+
+    def block(self, indices: Sequence[int]) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        t = time.perf_counter()
+        with ThreadPoolExecutor(max_workers=1) as writer:
+            pending = [writer.submit(self._write, i, self._render(i)) for i in indices]
+            for f in pending:
+                f.result()
+        self.blocks.append((time.perf_counter() - t, len(indices)))
+
+    def _write(self, index: int, image: Any) -> None:
+        write_png(self._out / f"{self.name}_{index}.png", image)
+        if index in self._refs and index not in self.mse:
+            self.mse[index] = _mse(image.rgba, self._refs[index])
+
+    def report(self, settings: dict[str, Any]) -> dict[str, Any]:
+        """Timings, and PSNR against the references: as measured, and with the reference's
+        own noise taken out (``MSE - noise_mse``: what the PSNR against a noise-free
+        image would be; inf when the image is indistinguishable from the reference)."""
+        done = sorted(self.mse)
+        scores = [_db(self.mse[i]) for i in done]
+        corrected = [_db(self.mse[i] - self._refs[i].noise_mse) for i in done]
+        out = {"settings": settings, **_summary(self.first, self.blocks), "psnr_db": scores,
+               "psnr_mean_db": _db(statistics.fmean(self.mse[i] for i in done)) if done else None,
+               "psnr_noise_free_db": corrected,
+               "psnr_noise_free_mean_db": _db(statistics.fmean(self.mse[i] - self._refs[i].noise_mse for i in done))
+               if done else None}
+        return out
+
+
+NAIVE_SETTINGS = {"recipe": "mi.load_dict per image", "sampler": "independent", "spp": 64, "max_depth": 6}
+
+
+def _naive_render(studio: Studio, genotypes: Genotypes, quality: Quality, size: int) -> Callable[[int], Any]:
+    from .render import RenderedImage, render_naive, vase_mesh
+
+    def render(i: int) -> Any:
+        arrays = vase_mesh(genotypes, i, segments=quality.segments, subdivisions=quality.subdivisions)
+        rgba = render_naive(studio, arrays, size=size, spp=NAIVE_SETTINGS["spp"],
+                            max_depth=NAIVE_SETTINGS["max_depth"], seed=i)
+        return RenderedImage(rgba, metadata={"recipe": "naive"})
+
+    return render
 
 
 def time_preset(
     studio: Studio, quality: Quality, genotypes: Genotypes, *, size: int, threads: int | None,
-    out_dir: Path, references: dict[int, np.ndarray], seed: int = 0,
+    out_dir: Path, references: dict[int, Reference], seed: int = 0,
 ) -> dict[str, Any]:
     """Seconds per image (mesh to PNG on disk) and PSNR of a long-lived renderer."""
     from .render import Renderer
@@ -133,95 +249,48 @@ def time_preset(
     t0 = time.perf_counter()
     renderer = Renderer(studio, quality, size=size, threads=threads)
     setup = time.perf_counter() - t0
-    times, scores = [], []
     with renderer:
-        for i in range(len(genotypes)):
-            t = time.perf_counter()
-            img = renderer.render(genotypes, i, seed=seed + i)
-            write_png(out_dir / f"{quality.name}_{i}.png", img)
-            times.append(time.perf_counter() - t)
-            if i in references:
-                scores.append(_psnr(img.rgba, references[i]))
-        settings = renderer.settings()
-    out = {"settings": settings, "setup_s": round(setup, 3), **_summary(times)}
-    out["psnr_db"] = scores
-    out["psnr_mean_db"] = round(statistics.fmean(scores), 2) if scores else None
-    return out
-
-
-def time_naive(
-    studio: Studio, genotypes: Genotypes, *, size: int, threads: int | None, out_dir: Path,
-    references: dict[int, np.ndarray], quality: Quality,
-) -> dict[str, Any]:
-    """The newcomer's recipe: a fresh scene per image, independent 64 spp, path depth 6."""
-    from .render import RenderedImage, check_backend, render_naive, vase_mesh
-
-    check_backend(threads)
-    times, scores = [], []
-    for i in range(len(genotypes)):
-        t = time.perf_counter()
-        arrays = vase_mesh(genotypes, i, segments=quality.segments, subdivisions=quality.subdivisions)
-        rgba = render_naive(studio, arrays, size=size, spp=64, max_depth=6, seed=i)
-        write_png(out_dir / f"naive_{i}.png", RenderedImage(rgba, metadata={"recipe": "naive"}))
-        times.append(time.perf_counter() - t)
-        if i in references:
-            scores.append(_psnr(rgba, references[i]))
-    out = {"settings": {"recipe": "mi.load_dict per image", "sampler": "independent", "spp": 64,
-                        "max_depth": 6}, **_summary(times)}
-    out["psnr_db"] = scores
-    out["psnr_mean_db"] = round(statistics.fmean(scores), 2) if scores else None
-    return out
+        recipe = _Recipe(quality.name, lambda i: renderer.render(genotypes, i, seed=seed + i), out_dir, references)
+        recipe.warm_up(0)
+        recipe.block(range(1, len(genotypes)))
+        return {"setup_s": round(setup, 3), **recipe.report(renderer.settings())}
 
 
 def side_by_side(
     studio: Studio, qualities: Sequence[Quality], genotypes: Genotypes, *, size: int, threads: int | None,
-    out_dir: Path, references: dict[int, np.ndarray], naive: bool = True,
+    out_dir: Path, references: dict[int, Reference], naive: bool = True,
 ) -> dict[str, Any]:
     """Naive recipe and presets side by side in one run, each in blocks of vases.
 
-    Returns ``{"naive": {...}, "<preset>": {...}}`` like :func:`time_naive` / :func:`time_preset`.
+    Every recipe first renders vase 0 alone (its kernels compile: ``first_image_s``),
+    then vases 1.. in two rounds of blocks. Returns ``{"naive": {...}, "<preset>": {...}}``.
     """
-    from .render import RenderedImage, Renderer, check_backend, render_naive, vase_mesh
+    from .render import Renderer, check_backend
 
     check_backend(threads)
     renderers = {q.name: Renderer(studio, q, size=size, threads=threads) for q in qualities}
-    times: dict[str, list[float]] = {name: [] for name in (["naive"] if naive else []) + list(renderers)}
-    scores: dict[str, list[float]] = {name: [] for name in times}
-    base = qualities[0] if qualities else load_quality("standard")
-    def one(name: str, i: int) -> None:
-        t = time.perf_counter()
-        if name == "naive":
-            arrays = vase_mesh(genotypes, i, segments=base.segments, subdivisions=base.subdivisions)
-            rgba = render_naive(studio, arrays, size=size, spp=64, max_depth=6, seed=i)
-            write_png(out_dir / f"naive_{i}.png", RenderedImage(rgba, metadata={"recipe": "naive"}))
-        else:
-            img = renderers[name].render(genotypes, i, seed=i)
-            write_png(out_dir / f"{name}_{i}.png", img)
-            rgba = img.rgba
-        times[name].append(time.perf_counter() - t)
-        if i in references:
-            scores[name].append(_psnr(rgba, references[i]))
-
+    recipes = {}
+    if naive:  # on the standard preset's mesh
+        recipes["naive"] = _Recipe("naive", _naive_render(studio, genotypes, load_quality("standard"), size),
+                                   out_dir, references)
+    for name, r in renderers.items():
+        recipes[name] = _Recipe(name, lambda i, r=r: r.render(genotypes, i, seed=i), out_dir, references)
     try:
+        for recipe in recipes.values():
+            recipe.warm_up(0)
         # Each recipe renders its vases in a block, as a farm worker does; two rounds in
-        # opposite order (even vases, then odd ones) share slow drifts in the machine's
+        # opposite order (odd vases, then even ones) share slow drifts in the machine's
         # load. Interleaving recipes vase by vase made every long-lived renderer pay for
         # the memory the others had just used, which no worker ever does.
-        recipes = list(times)
+        names = list(recipes)
         for round_ in range(2):
-            for name in recipes if round_ == 0 else recipes[::-1]:
-                for i in range(round_, len(genotypes), 2):
-                    one(name, i)
+            for name in names if round_ == 0 else names[::-1]:
+                recipes[name].block(range(1 + round_, len(genotypes), 2))
+        return {name: recipe.report(dict(NAIVE_SETTINGS) if name == "naive" else renderers[name].settings())
+                for name, recipe in recipes.items()}
     finally:
         for r in renderers.values():
             r.close()
-    out: dict[str, Any] = {}
-    for name in times:
-        settings = ({"recipe": "mi.load_dict per image", "sampler": "independent", "spp": 64, "max_depth": 6}
-                    if name == "naive" else renderers[name].settings())
-        out[name] = {"settings": settings, **_summary(times[name]), "psnr_db": scores[name],
-                     "psnr_mean_db": round(statistics.fmean(scores[name]), 2) if scores[name] else None}
-    return out
 
 
 def memory_growth(
@@ -246,12 +315,18 @@ def memory_growth(
 
 def run(
     *, size: int = 512, studio: str = "catalogue", vases: int = 20, seed: int = 0,
-    references: int = 3, reference_spp: int = 4096, presets: Sequence[str] = ("draft", "standard", "final"),
+    references: int = 3, reference_spp: int = 4096, presets: Sequence[str] = ("draft", "standard", "fine", "final"),
     naive: bool = True, memory: Sequence[int] = (50, 500), memory_size: int | None = None,
     candidates: bool = False, threads: int | None = 2, cache_dir: Path | None = None,
-    progress: Callable[[str], None] | None = None,
+    blender: str | None = None, blender_size: int = 256, blender_vases: int = 3,
+    blender_reference_spp: int = 1024, progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Run the benchmark and return its JSON-ready report."""
+    """Run the benchmark and return its JSON-ready report.
+
+    ``blender``: an interpreter with Blender's ``bpy``; adds Cycles, timed and scored on
+    ``blender_vases`` vases at ``blender_size``, next to our presets on the same vases
+    (:mod:`vaserender.benchmark_blender`).
+    """
     from .render import check_backend
 
     say = progress or (lambda msg: None)
@@ -263,13 +338,16 @@ def run(
         "reference": {"spp": reference_spp, "sampler": "independent", "max_depth": 6, "vases": references},
         "software": versions, "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
     }
-    refs: dict[int, np.ndarray] = {}
+    refs: dict[int, Reference] = {}
     for i in range(min(references, vases)):
         say(f"reference {i + 1}/{references} ({reference_spp} spp)")
         t = time.perf_counter()
         refs[i] = reference_image(the_studio, genotypes, i, size=size, spp=reference_spp, threads=threads,
                                   cache_dir=cache_dir)
         report["reference"].setdefault("seconds", []).append(round(time.perf_counter() - t, 1))
+        # The PSNR a noise-free image would score against this reference: the ceiling
+        # of every measured PSNR below.
+        report["reference"].setdefault("noise_psnr_db", []).append(_db(refs[i].noise_mse))
     with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
         out_dir = Path(tmp)
         say(f"naive recipe and presets {', '.join(presets)}, side by side in blocks")
@@ -287,11 +365,25 @@ def run(
                 q = dataclasses.replace(base, name="candidate", **overrides)
                 report["candidates"][label] = time_preset(the_studio, q, few, size=size, threads=threads,
                                                           out_dir=out_dir, references=refs)
+    if naive:
+        for preset in report["presets"].values():
+            preset["speedup_vs_naive"] = round(report["naive"]["s_per_image"] / preset["s_per_image"], 2)
+            if preset["psnr_mean_db"] is not None:
+                preset["psnr_gain_vs_naive_db"] = round(preset["psnr_mean_db"] - report["naive"]["psnr_mean_db"], 2)
     if naive and "standard" in report["presets"]:
         std = report["presets"]["standard"]
-        report["speedup_standard_vs_naive"] = round(report["naive"]["s_per_image"] / std["s_per_image"], 2)
-        if std["psnr_mean_db"] is not None:
-            report["psnr_gain_standard_vs_naive_db"] = round(std["psnr_mean_db"] - report["naive"]["psnr_mean_db"], 2)
+        report["speedup_standard_vs_naive"] = std["speedup_vs_naive"]
+        gain = std.get("psnr_gain_vs_naive_db")
+        report["targets"] = {
+            "at": "512 px, 2 cores", "measured_at": f"{size} px, {threads} threads",
+            "standard_s_per_image_at_most": 0.5, "speedup_at_least": 6.0,
+            "met": bool(size == 512 and std["s_per_image"] <= 0.5 and std["speedup_vs_naive"] >= 6.0
+                        and (gain is None or gain >= 0.0)),
+        }
+    if blender:
+        report["blender"] = _blender_side_by_side(
+            blender, the_studio, genotypes[:blender_vases], presets, size=blender_size, threads=threads or 2,
+            reference_spp=blender_reference_spp, cache_dir=cache_dir, say=say)
     if memory:
         say(f"memory: {max(memory)} consecutive renders")
         report["memory"] = memory_growth(the_studio, load_quality("standard"), genotypes,
@@ -299,4 +391,28 @@ def run(
     return report
 
 
-__all__ = ["CANDIDATES", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_naive", "time_preset"]
+def _blender_side_by_side(
+    python: str, studio: Studio, genotypes: Genotypes, presets: Sequence[str], *, size: int, threads: int,
+    reference_spp: int, cache_dir: Path | None, say: Callable[[str], None],
+) -> dict[str, Any]:
+    """Cycles against our presets on the same vases, size and threads, each against its own reference."""
+    from . import benchmark_blender
+
+    standard = load_quality("standard")
+    say(f"Cycles: {len(genotypes)} vases at {size} px, reference {reference_spp} spp")
+    cycles = benchmark_blender.compare(python, studio, genotypes, standard, size=size, threads=threads,
+                                       reference_spp=reference_spp)
+    refs = {}
+    for i in range(len(genotypes)):
+        say(f"vaserender reference {i + 1}/{len(genotypes)} at {size} px")
+        refs[i] = reference_image(studio, genotypes, i, size=size, spp=4096, threads=threads, cache_dir=cache_dir)
+    ours = {}
+    with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
+        for name in presets:
+            ours[name] = time_preset(studio, load_quality(name), genotypes, size=size, threads=threads,
+                                     out_dir=Path(tmp), references=refs)
+    return {"cycles": cycles, "vaserender": ours, "reference_spp": 4096,
+            "lead": benchmark_blender.lead(ours, cycles["runs"])}
+
+
+__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "Reference", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]

@@ -18,7 +18,7 @@ from ._common import clean_errors
               help="Vases that get a reference image for the PSNR (0: no PSNR).")
 @click.option("--reference-spp", default=4096, show_default=True, type=click.IntRange(64),
               help="Samples per pixel of each reference (rendered in passes of 64).")
-@click.option("--presets", default="draft,standard,final", show_default=True, help="Comma-separated presets.")
+@click.option("--presets", default="draft,standard,fine,final", show_default=True, help="Comma-separated presets.")
 @click.option("--no-naive", is_flag=True, help="Skip the naive recipe.")
 @click.option("--memory", default="50,500", show_default=True,
               help="Comma-separated render counts at which resident memory is read ('' to skip).")
@@ -27,13 +27,22 @@ from ._common import clean_errors
 @click.option("--cache", "cache", default=None, type=click.Path(file_okay=False),
               help="Folder where reference images are kept and reused (default: ~/.cache/vaserender/references).")
 @click.option("--no-cache", is_flag=True, help="Render the references afresh and keep nothing.")
+@click.option("--blender", "blender", default=None, metavar="PYTHON",
+              help="Also compare Blender Cycles, run under this interpreter with bpy (`make blender`: "
+                   ".venv-blender/bin/python).")
+@click.option("--blender-size", default=256, show_default=True, type=click.IntRange(8, 4096),
+              help="Image side of the Cycles comparison.")
+@click.option("--blender-vases", default=3, show_default=True, type=click.IntRange(2, 100),
+              help="Vases in the Cycles comparison (the first is its warm-up).")
+@click.option("--blender-reference-spp", default=1024, show_default=True, type=click.IntRange(4),
+              help="Samples of Cycles' own reference (two halves).")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1, 1024), help="Render threads.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Also write the JSON here.")
 @clean_errors
 def render(size: int, studio: str, vases: int, seed: int, references: int, reference_spp: int, presets: str,
            no_naive: bool, memory: str, memory_size: int | None, candidates: bool, cache: str | None,
-           no_cache: bool, threads: int,
-           output: str | None) -> None:
+           no_cache: bool, blender: str | None, blender_size: int, blender_vases: int, blender_reference_spp: int,
+           threads: int, output: str | None) -> None:
     """Time the quality presets against the naive recipe and print JSON.
 
     Seconds per image include the mesh, the render, denoising and the PNG on disk.
@@ -43,6 +52,7 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
     Example:
       vaserender bench render --size 512 --vases 20 --references 3
       vaserender bench render --size 256 --reference-spp 1024 --candidates --memory ''
+      vaserender bench render --blender .venv-blender/bin/python --blender-size 256
     """
     from pathlib import Path
 
@@ -62,10 +72,19 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
         checkpoints = tuple(int(v) for v in memory.split(",") if v.strip())
     except ValueError:
         raise UsageError(f"--memory must be comma-separated integers, got {memory!r}") from None
+    if blender:
+        from ..benchmark_blender import check_python
+
+        try:
+            check_python(blender)
+        except RuntimeError as err:
+            raise UsageError(f"--blender: {err}") from None
     try:
         report = run(size=size, studio=studio, vases=vases, seed=seed, references=references,
                      reference_spp=reference_spp, presets=names, naive=not no_naive, memory=checkpoints,
                      memory_size=memory_size, candidates=candidates, threads=threads,
+                     blender=blender, blender_size=blender_size, blender_vases=blender_vases,
+                     blender_reference_spp=blender_reference_spp,
                      cache_dir=None if no_cache else Path(cache) if cache else default_cache_dir(),
                      progress=lambda msg: click.echo(f"bench render: {msg}", err=True))
     except RendererUnavailable as err:

@@ -11,7 +11,7 @@ STAMP := $(VENV)/.setup-complete
 SYSTEM_PACKAGES := libllvm19 chromium prusa-slicer
 APT := $(shell [ "$$(id -u)" = 0 ] && echo apt-get || echo sudo apt-get)
 
-.PHONY: setup system test test-fast demo lock clean-venv
+.PHONY: setup system test test-fast demo lock blender clean-venv
 
 setup: $(STAMP)
 
@@ -44,5 +44,17 @@ demo: setup
 lock: setup
 	$(BIN)/pip freeze --exclude-editable --exclude vaserender > requirements.lock
 
+# Optional: Blender Cycles for `vaserender bench render --blender .venv-blender/bin/python`.
+BLENDER_VENV := .venv-blender
+
+blender: $(BLENDER_VENV)/.setup-complete
+
+$(BLENDER_VENV)/.setup-complete: bench-blender.lock
+	$(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/pip install --quiet --upgrade "pip==26.3"
+	$(BLENDER_VENV)/bin/pip install --quiet -r bench-blender.lock
+	$(BLENDER_VENV)/bin/python -c "import bpy; print('Blender', bpy.app.version_string)"
+	touch $@
+
 clean-venv:
-	rm -rf $(VENV)
+	rm -rf $(VENV) $(BLENDER_VENV)

@@ -1,0 +1,102 @@
+"""The render benchmark: its report, the reference noise estimate, the Cycles scene set-up."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from vaserender.benchmark_blender import blender_camera, mitsuba_look_at
+from vaserender.benchmark_render import Reference
+from vaserender.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_reference_noise_estimate_recovers_known_noise():
+    rng = np.random.default_rng(3)
+    clean = np.full((2, 128, 128, 4), 0.3, np.float32)
+    sigma = 0.01  # per half, in linear units
+    halves = clean + rng.normal(0.0, sigma, clean.shape).astype(np.float32)
+    ref = Reference(halves)
+    from vaserender.render import tone_mapped
+
+    step = tone_mapped(np.full((1, 1, 4), 0.3 + 1e-4)) - tone_mapped(np.full((1, 1, 4), 0.3 - 1e-4))
+    slope = float(step[0, 0, 0]) / 2e-4
+    # The mean of two halves has variance sigma^2 / 2, seen through the tone curve.
+    expected = (slope * sigma) ** 2 / 2.0
+    assert ref.noise_mse == pytest.approx(expected, rel=0.05)
+    assert np.allclose(ref.image, halves.mean(axis=0))
+
+
+def test_bench_render_reports_ratios_and_noise_free_psnr():
+    res = run("bench", "render", "--size", 16, "--vases", 3, "--references", 1, "--reference-spp", 128,
+              "--presets", "draft,standard", "--memory", "3,6", "--no-cache")
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.output[res.output.index("{"):])
+    assert len(report["reference"]["noise_psnr_db"]) == 1
+    ceiling = report["reference"]["noise_psnr_db"][0]
+    for name in ("naive", "draft", "standard"):
+        entry = report["naive"] if name == "naive" else report["presets"][name]
+        assert entry["s_per_image"] > 0 and len(entry["psnr_db"]) == 1
+        # Against a noisy reference every measured PSNR is below the reference's own ceiling,
+        # and taking the reference's noise out can only raise it.
+        assert entry["psnr_mean_db"] < ceiling
+        assert entry["psnr_noise_free_mean_db"] > entry["psnr_mean_db"]
+    assert report["presets"]["standard"]["speedup_vs_naive"] == report["speedup_standard_vs_naive"]
+    assert report["targets"]["met"] is False  # measured at 16 px, the targets are for 512 px
+    assert set(report["memory"]) >= {"rss_mb_after_3", "rss_mb_after_6", "growth_percent"}
+
+
+def test_bench_render_refuses_a_python_without_bpy(tmp_path):
+    res = run("bench", "render", "--size", 16, "--vases", 2, "--blender", tmp_path / "no-python")
+    assert res.exit_code != 0
+    assert "--blender" in res.output and "make blender" in res.output
+
+
+def test_camera_matrices_look_at_the_target():
+    origin, target = np.array([3.0, -20.0, 6.0]), np.array([0.0, 0.0, 2.5])
+    d = (target - origin) / np.linalg.norm(target - origin)
+    m = mitsuba_look_at(origin, target, (0, 0, 1))
+    b = blender_camera(origin, target)
+    for mat in (m, b):
+        r = mat[:3, :3]
+        assert np.allclose(r.T @ r, np.eye(3), atol=1e-12) and np.allclose(mat[:3, 3], origin)
+    assert np.allclose(m[:3, 2], d) and np.allclose(-b[:3, 2], d)  # Mitsuba looks along +z, Blender along -z
+    assert b[2, 1] > 0 and m[2, 1] > 0  # both keep world up as image up
+    assert np.allclose(b[:3, 0], -m[:3, 0])  # Mitsuba's x points left, Blender's right
+
+
+def _blender_python() -> str | None:
+    path = os.environ.get("VASERENDER_BLENDER_PYTHON") or str(ROOT / ".venv-blender" / "bin" / "python")
+    return path if Path(path).is_file() else None
+
+
+@pytest.mark.skipif(_blender_python() is None, reason="no Blender environment (`make blender`)")
+def test_cycles_renders_the_same_studio_picture(tmp_path):
+    from vaserender.benchmark_blender import cycles_job, run_cycles
+    from vaserender.genotype import sample
+    from vaserender.render import Renderer, psnr, tone_mapped
+    from vaserender.studio import load_quality, load_studio
+
+    studio, quality = load_studio("catalogue"), load_quality("final")
+    vases = sample(np.random.default_rng(4), 1)
+    job = cycles_job(studio, vases, quality, size=32, threads=2, out_dir=tmp_path,
+                     runs=[{"label": "c", "samples": 256, "denoise": False, "max_bounces": 4, "seed": 0}])
+    result = run_cycles(_blender_python(), job, tmp_path)
+    assert len(result["runs"]["c"]["seconds"]) == 1
+    cycles = np.load(tmp_path / "c_0.npy") * np.float32(2.0 ** studio.exposure)
+    with Renderer(studio, quality, size=32, threads=2) as r:
+        ours = r.render(vases, 0, seed=0).rgba[..., :3]
+    # Different glossy models, same scene: a wrong camera, a missing light or a
+    # backdrop facing away would move the mean or the picture far more than this.
+    assert np.allclose(cycles.mean(axis=(0, 1)), ours.mean(axis=(0, 1)), rtol=0.1)
+    assert psnr(tone_mapped(cycles), tone_mapped(ours)) > 25.0

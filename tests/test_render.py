@@ -41,8 +41,10 @@ def test_shipped_studios_and_presets_load():
         studio = load_studio(name)
         assert studio.name == name and studio.camera.frame > 0
     presets = load_qualities()
-    assert {"draft", "standard", "final"} <= set(presets)
-    assert presets["draft"].psnr_target < presets["standard"].psnr_target < presets["final"].psnr_target
+    assert {"draft", "standard", "fine", "final"} <= set(presets)
+    order = [presets[n] for n in ("draft", "standard", "fine", "final")]
+    assert all(a.psnr_target < b.psnr_target for a, b in zip(order, order[1:]))
+    assert all(q.psnr_measured >= q.psnr_target for q in order)
 
 
 def test_a_studio_is_a_file(tmp_path):

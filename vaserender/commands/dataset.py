@@ -32,7 +32,7 @@ def dataset() -> None:
 @click.option("--control", type=click.Path(dir_okay=False, path_type=Path), help="A fixed control set (e.g. scenes/control.jsonl).")
 @click.option("--genotypes", type=click.Path(dir_okay=False, path_type=Path), help="A genotype file of your own.")
 @click.option("--studio", help="Studio name or .toml file (default catalogue).")
-@click.option("--quality", help="draft, standard or final (default standard).")
+@click.option("--quality", help="draft, standard, fine or final (default standard).")
 @click.option("--size", type=int, help="Image side in pixels (default 512).")
 @click.option("--seed", type=click.IntRange(0), help="Job seed (default 0).")
 @click.option("--weights", "weights_spec", help="Weights for the scores in the tables (default final).")

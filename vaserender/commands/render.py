@@ -46,7 +46,7 @@ def _check_writable(out: Path) -> None:
               help="Folder for the images (created if missing).")
 @click.option("--studio", default="catalogue", show_default=True,
               help="Studio name in scenes/ (catalogue, thesis, silhouette, ...) or a path to a studio .toml.")
-@click.option("--quality", default="standard", show_default=True, help="Quality preset: draft, standard or final.")
+@click.option("--quality", default="standard", show_default=True, help="Quality preset: draft, standard, fine or final (scenes/quality.toml).")
 @click.option("--size", default=512, show_default=True, type=int, help="Image side in pixels.")
 @click.option("--exr", is_flag=True, help="Also write a linear EXR with mask, depth, normal and albedo channels.")
 @click.option("--orientations", type=click.Choice(list(ORIENTATION_CHOICES)), default="both", show_default=True,

@@ -297,3 +297,17 @@ def test_scene_lists_lights_in_studio_order_every_time():
         with Renderer(studio, load_quality("draft"), size=16, threads=2) as r:
             ids = [s.id() for s in r._scene.shapes()]
         assert [i for i in ids if i.startswith("light_")] == expected
+
+
+def test_plain_backdrop_edges_are_denoised_with_the_picture():
+    """On an opaque plain backdrop the picture is denoised whole: compositing the
+    backdrop after denoising left the 1-spp silhouette aliased (24-25 dB here)."""
+    from vaserender.benchmark_render import _db, _mse, reference_image
+    from vaserender.render import Renderer
+
+    studio = load_studio("thesis")
+    vases = sample(np.random.default_rng(5), 2)
+    refs = [reference_image(studio, vases, i, size=64, spp=1024, threads=2) for i in range(2)]
+    with Renderer(studio, load_quality("standard"), size=64, threads=2) as r:
+        scores = [_db(_mse(r.render(vases, i, seed=i).rgba, refs[i]) - refs[i].noise_mse) for i in range(2)]
+    assert min(scores) > 28.0, scores

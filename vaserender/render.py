@@ -507,7 +507,11 @@ class Renderer:
             self._params = mi.traverse(self._scene)
             if self._denoiser is not None and quality.guide_spp > 0:
                 self._guide_sensor = mi.load_dict(_sensor_dict(mi, studio, size, "independent", quality.guide_spp))
-                self._guide_integrator = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"})
+                self._guide_integrator = mi.load_dict({
+                    "type": "aov", "aovs": "albedo:albedo,normal:sh_normal",
+                    # Depth 1 traces only the camera ray: its alpha is the geometry's coverage.
+                    "integrator": {"type": "path", "max_depth": 1, "hide_emitters": True},
+                })
 
     # ---------------------------------------------------------------- public
 
@@ -550,6 +554,11 @@ class Renderer:
             self._set_mesh(self._aov_params, arrays)
             # Channels: R G B A depth normal(3) albedo(3); alpha is the vase's coverage.
             aux = np.array(mi.render(self._aov_scene, seed=seed), dtype=np.float32)
+        backdrop = np.asarray(st.backdrop.colour, np.float32)
+        # An opaque picture on a plain backdrop is denoised whole, backdrop included:
+        # composited afterwards, the 1-spp beauty alpha left its edges aliased.
+        opaque_plain = st.backdrop.type == "plain" and st.alpha != "object"
+        composited = False
         if self._scene is None:
             mask = aux[..., 3]
             rgb = np.asarray(st.material.colour, np.float32) * mask[..., None]
@@ -559,27 +568,34 @@ class Renderer:
             rgb = out[..., :3]
             # Without backdrop geometry (and with emitters hidden) alpha is the vase's coverage.
             mask = out[..., 3]
-            if self._denoiser is not None and self._denoiser.guides:
-                # Channels: albedo(3) normal(3), in the order of the aov string.
-                guides = np.array(
-                    mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator, seed=seed),
-                    dtype=np.float32,
-                )
-                rgb = self._denoiser(rgb, guides[..., 0:3], guides[..., 3:6])
-            elif self._denoiser is not None:
-                rgb = self._denoiser(rgb)
-            rgb = rgb * np.float32(2.0 ** st.exposure)
+            gain = np.float32(2.0 ** st.exposure)
+            if self._denoiser is not None:
+                if opaque_plain:
+                    rgb = rgb + (1.0 - mask[..., None]) * (backdrop / gain)
+                    composited = True
+                if self._denoiser.guides:
+                    # Channels: R G B A albedo(3) normal(3); A is the coverage of the scene's geometry.
+                    g = np.array(
+                        mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator,
+                                  seed=seed),
+                        dtype=np.float32,
+                    )
+                    albedo = g[..., 4:7]
+                    if opaque_plain:
+                        albedo = albedo + (1.0 - g[..., 3:4]) * backdrop
+                    rgb = self._denoiser(rgb, albedo, g[..., 7:10])
+                else:
+                    rgb = self._denoiser(rgb)
+            rgb = rgb * gain
         rgba = np.empty(mask.shape + (4,), np.float32)
-        backdrop = np.asarray(st.backdrop.colour, np.float32)
-        if st.backdrop.type == "plain":
-            if st.alpha == "object":
-                # Straight alpha: the vase's own colour where it covers, backdrop elsewhere.
-                a = mask[..., None]
-                rgba[..., :3] = np.where(a > 1e-3, rgb / np.maximum(a, 1e-3), backdrop)
-                rgba[..., 3] = mask
-            else:
-                rgba[..., :3] = rgb + (1.0 - mask[..., None]) * backdrop
-                rgba[..., 3] = 1.0
+        if st.backdrop.type == "plain" and not opaque_plain:
+            # Straight alpha: the vase's own colour where it covers, backdrop elsewhere.
+            a = mask[..., None]
+            rgba[..., :3] = np.where(a > 1e-3, rgb / np.maximum(a, 1e-3), backdrop)
+            rgba[..., 3] = mask
+        elif opaque_plain and not composited:
+            rgba[..., :3] = rgb + (1.0 - mask[..., None]) * backdrop
+            rgba[..., 3] = 1.0
         else:
             rgba[..., :3] = rgb
             rgba[..., 3] = 1.0

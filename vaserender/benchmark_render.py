@@ -121,7 +121,7 @@ def reference_image(
     """A converged image: ``spp / pass_spp`` (at least 2) independent passes, kept as two halves.
 
     Independent sampler, path depth ``max_depth``, the mesh at ``REFERENCE_SEGMENTS`` x
-    ``REFERENCE_SUBDIVISIONS``. With ``cache_dir``, a reference is kept as ``.npy`` under
+    ``REFERENCE_SUBDIVISIONS``; images with alpha are kept laid over white (opaque). With ``cache_dir``, a reference is kept as ``.npy`` under
     a key of everything it depends on (studio content, vase, size, spp, depth, mesh,
     seed, software) and reused.
     """
@@ -144,7 +144,12 @@ def reference_image(
     sums = np.zeros((2, size, size, 4), np.float64)
     with Renderer(studio, quality, size=size, threads=threads) as r:
         for p in range(passes):
-            sums[p % 2] += r.render(genotypes, index, seed=seed + p).rgba
+            rgba = r.render(genotypes, index, seed=seed + p).rgba.astype(np.float64)
+            # Laid over white (as tone_mapped sees it) before averaging: straight colours
+            # of half-covered pixels do not average.
+            a = rgba[..., 3:4]
+            sums[p % 2, ..., :3] += rgba[..., :3] * a + (1.0 - a)
+            sums[p % 2, ..., 3] += 1.0
     halves = (sums / np.array([(passes + 1) // 2, passes // 2])[:, None, None, None]).astype(np.float32)
     if cached is not None:
         with atomic_path(cached) as tmp:

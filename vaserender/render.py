@@ -180,8 +180,16 @@ def psnr(image: np.ndarray, reference: np.ndarray) -> float:
 
 
 def tone_mapped(rgba: np.ndarray) -> np.ndarray:
-    """RGB in [0, 1] as written to the PNG (before 8-bit quantisation)."""
-    return srgb_encode(rgba[..., :3])
+    """RGB in [0, 1] as written to the PNG (before 8-bit quantisation), as seen on white.
+
+    An image with alpha (straight colour) is first laid over white, so that its
+    edges count: the colour of a transparent pixel says nothing on its own.
+    """
+    rgba = np.asarray(rgba)
+    a = rgba[..., 3:4]
+    if np.all(a == 1.0):
+        return srgb_encode(rgba[..., :3])
+    return srgb_encode(rgba[..., :3] * a + (1.0 - a))
 
 
 # --------------------------------------------------------------------------- geometry

@@ -26,6 +26,7 @@ def test_reference_noise_estimate_recovers_known_noise():
     clean = np.full((2, 128, 128, 4), 0.3, np.float32)
     sigma = 0.01  # per half, in linear units
     halves = clean + rng.normal(0.0, sigma, clean.shape).astype(np.float32)
+    halves[..., 3] = 1.0  # opaque
     ref = Reference(halves)
     from vaserender.render import tone_mapped
 

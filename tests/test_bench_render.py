@@ -30,8 +30,10 @@ def test_reference_noise_estimate_recovers_known_noise():
     ref = Reference(halves)
     from vaserender.render import tone_mapped
 
-    step = tone_mapped(np.full((1, 1, 4), 0.3 + 1e-4)) - tone_mapped(np.full((1, 1, 4), 0.3 - 1e-4))
-    slope = float(step[0, 0, 0]) / 2e-4
+    probe = np.ones((2, 1, 4))
+    probe[0, 0, :3], probe[1, 0, :3] = 0.3 + 1e-4, 0.3 - 1e-4
+    step = tone_mapped(probe)[0] - tone_mapped(probe)[1]
+    slope = float(step[0, 0]) / 2e-4
     # The mean of two halves has variance sigma^2 / 2, seen through the tone curve.
     expected = (slope * sigma) ** 2 / 2.0
     assert ref.noise_mse == pytest.approx(expected, rel=0.05)

@@ -50,6 +50,7 @@ BLENDER_VENV := .venv-blender
 blender: $(BLENDER_VENV)/.setup-complete
 
 $(BLENDER_VENV)/.setup-complete: bench-blender.lock
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "make blender: bpy 5.0 needs Python 3.11; run it with PYTHON=python3.11")'
 	$(PYTHON) -m venv $(BLENDER_VENV)
 	$(BLENDER_VENV)/bin/pip install --quiet --upgrade "pip==26.3"
 	$(BLENDER_VENV)/bin/pip install --quiet -r bench-blender.lock

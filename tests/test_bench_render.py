@@ -53,7 +53,9 @@ def test_bench_render_reports_ratios_and_noise_free_psnr():
         # Against a noisy reference every measured PSNR is below the reference's own ceiling,
         # and taking the reference's noise out can only raise it.
         assert entry["psnr_mean_db"] < ceiling
-        assert entry["psnr_noise_free_mean_db"] > entry["psnr_mean_db"]
+        # The noise-free PSNR is the measured error minus the reference's own noise.
+        mse, noise = 10 ** (-entry["psnr_db"][0] / 10), 10 ** (-ceiling / 10)
+        assert entry["psnr_noise_free_db"][0] == pytest.approx(-10 * np.log10(mse - noise), abs=0.1)
     assert report["presets"]["standard"]["speedup_vs_naive"] == report["speedup_standard_vs_naive"]
     assert report["targets"]["met"] is False  # measured at 16 px, the targets are for 512 px
     assert set(report["memory"]) >= {"rss_mb_after_3", "rss_mb_after_6", "growth_percent"}
@@ -63,6 +65,13 @@ def test_bench_render_refuses_a_python_without_bpy(tmp_path):
     res = run("bench", "render", "--size", 16, "--vases", 2, "--blender", tmp_path / "no-python")
     assert res.exit_code != 0
     assert "--blender" in res.output and "make blender" in res.output
+
+
+def test_bench_render_refuses_bad_input_before_rendering(tmp_path):
+    res = run("bench", "render", "--size", 16, "--vases", 2, "--studio", "thesis", "--blender", tmp_path / "py")
+    assert res.exit_code != 0 and "cyclorama backdrop" in res.output and "{" not in res.output
+    res = run("bench", "render", "--size", 16, "--vases", 2, "--reference-spp", 200)
+    assert res.exit_code != 0 and "multiple of 128" in res.output
 
 
 def test_camera_matrices_look_at_the_target():

@@ -63,14 +63,30 @@ def blender_camera(origin: Sequence[float], target: Sequence[float]) -> np.ndarr
     return m
 
 
+def check_studio(studio: Studio) -> None:
+    """Raise ``ValueError`` unless the Cycles scene can match ``studio`` (a catalogue-like one)."""
+    problems = []
+    if studio.camera.projection != "perspective":
+        problems.append("a perspective camera")
+    if studio.material.type != "roughplastic":
+        problems.append("a roughplastic glaze")
+    if studio.backdrop.type != "cyclorama":
+        problems.append("a cyclorama backdrop")
+    if studio.ambient > 0:
+        problems.append("no ambient light")
+    if studio.alpha == "object":
+        problems.append("an opaque picture")
+    if problems:
+        raise ValueError(f"the Cycles comparison needs {', '.join(problems)} (like the catalogue studio); "
+                         f"{studio.name!r} does not have them")
+
+
 def cycles_job(studio: Studio, genotypes: Genotypes, quality: Quality, *, size: int, threads: int,
                out_dir: Path, runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Write the meshes of ``genotypes`` and return the worker's job for ``runs``."""
     from .render import camera_origin, cyclorama, vase_mesh
 
-    if studio.camera.projection != "perspective" or studio.material.type != "roughplastic":
-        raise ValueError("the Cycles comparison needs a perspective studio with a roughplastic glaze "
-                         f"(like catalogue); {studio.name!r} is not")
+    check_studio(studio)
     arrays: dict[str, np.ndarray] = {}
     for i in range(len(genotypes)):
         m = vase_mesh(genotypes, i, segments=quality.segments, subdivisions=quality.subdivisions)
@@ -198,5 +214,5 @@ def lead(ours: dict[str, dict[str, Any]], cycles: dict[str, dict[str, Any]]) -> 
     return out
 
 
-__all__ = ["CYCLES_RUNS", "WORKER", "blender_camera", "check_python", "compare", "cycles_job", "lead",
+__all__ = ["CYCLES_RUNS", "WORKER", "blender_camera", "check_python", "check_studio", "compare", "cycles_job", "lead",
            "mitsuba_look_at", "run_cycles"]

@@ -128,18 +128,21 @@ def reference_image(
     from .io import atomic_path
     from .render import Renderer, check_backend
 
+    if spp < 2 * pass_spp or spp % (2 * pass_spp):
+        raise ValueError(f"reference spp must be a multiple of {2 * pass_spp} (two halves of passes of {pass_spp}), got {spp}")
     cached = None
     if cache_dir is not None:
         versions = check_backend(threads)
         key = "-".join([studio.digest(), genotypes[index].ids()[0], str(size), str(spp), str(pass_spp),
                         str(max_depth), f"{REFERENCE_SEGMENTS}x{REFERENCE_SUBDIVISIONS}", str(seed),
-                        versions["mitsuba"], versions["drjit"], "halves"])
+                        versions["mitsuba"], versions["drjit"], "halves" if studio.shaded else "halves-coverage"])
         cached = Path(cache_dir) / f"{key}.npy"
         if cached.is_file():
             return Reference(np.load(cached))
-    passes = max(2, spp // pass_spp)
+    passes = spp // pass_spp
+    # aov_spp too: a flat studio's image is its coverage pass.
     quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
-                                  spp=pass_spp, denoise="none", max_depth=max_depth,
+                                  spp=pass_spp, aov_spp=pass_spp, denoise="none", max_depth=max_depth,
                                   segments=REFERENCE_SEGMENTS, subdivisions=REFERENCE_SUBDIVISIONS)
     sums = np.zeros((2, size, size, 4), np.float64)
     with Renderer(studio, quality, size=size, threads=threads) as r:

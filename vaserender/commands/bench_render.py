@@ -16,8 +16,8 @@ from ._common import clean_errors
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0), help="Seed of the random vases.")
 @click.option("--references", default=3, show_default=True, type=click.IntRange(0),
               help="Vases that get a reference image for the PSNR (0: no PSNR).")
-@click.option("--reference-spp", default=4096, show_default=True, type=click.IntRange(64),
-              help="Samples per pixel of each reference (rendered in passes of 64).")
+@click.option("--reference-spp", default=4096, show_default=True, type=click.IntRange(128),
+              help="Samples per pixel of each reference: a multiple of 128 (two halves of passes of 64).")
 @click.option("--presets", default="draft,standard,fine,final", show_default=True, help="Comma-separated presets.")
 @click.option("--no-naive", is_flag=True, help="Skip the naive recipe.")
 @click.option("--memory", default="50,500", show_default=True,
@@ -72,12 +72,15 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
         checkpoints = tuple(int(v) for v in memory.split(",") if v.strip())
     except ValueError:
         raise UsageError(f"--memory must be comma-separated integers, got {memory!r}") from None
+    if reference_spp % 128:
+        raise UsageError(f"--reference-spp must be a multiple of 128 (two halves of passes of 64), got {reference_spp}")
     if blender:
-        from ..benchmark_blender import check_python
+        from ..benchmark_blender import check_python, check_studio
 
         try:
+            check_studio(load_studio(studio))
             check_python(blender)
-        except RuntimeError as err:
+        except (RuntimeError, ValueError) as err:
             raise UsageError(f"--blender: {err}") from None
     try:
         report = run(size=size, studio=studio, vases=vases, seed=seed, references=references,

@@ -156,8 +156,7 @@ def compare(
     The reference is two halves of ``reference_spp / 2`` samples with different seeds,
     so its own noise can be taken out as in the Mitsuba references.
     """
-    from .benchmark_render import Reference, _db
-    from .render import tone_mapped
+    from .benchmark_render import Reference, _db, _mse
 
     version = check_python(python)
     with tempfile.TemporaryDirectory(prefix="vaserender-cycles-") as tmp:
@@ -185,8 +184,7 @@ def compare(
         }
         for label, spp, oidn, dq in runs:
             seconds = result["runs"][label]["seconds"]
-            mse = [float(np.mean((tone_mapped(image(label, i)).astype(np.float64) - tone_mapped(refs[i].image)) ** 2))
-                   for i in range(len(genotypes))]
+            mse = [_mse(image(label, i), refs[i]) for i in range(len(genotypes))]
             steady = seconds[1:] or seconds
             report["runs"][label] = {
                 "samples": spp, "denoise": f"OIDN {dq.lower()}" if oidn else "none",

@@ -108,10 +108,14 @@ class Reference:
 
     @property
     def noise_mse(self) -> float:
-        from .render import tone_mapped
+        return _tone_mapped_mse(self.halves[0], self.halves[1]) / 4.0
 
-        a, b = (tone_mapped(h).astype(np.float64) for h in self.halves)
-        return float(np.mean((a - b) ** 2)) / 4.0
+
+def check_reference_spp(spp: int, pass_spp: int = 64) -> None:
+    """Raise ``ValueError`` unless ``spp`` splits into two equal halves of passes of ``pass_spp``."""
+    if spp < 2 * pass_spp or spp % (2 * pass_spp):
+        raise ValueError(f"reference spp must be a multiple of {2 * pass_spp} "
+                         f"(two halves of passes of {pass_spp}), got {spp}")
 
 
 def reference_image(
@@ -128,8 +132,7 @@ def reference_image(
     from .io import atomic_path
     from .render import Renderer, check_backend
 
-    if spp < 2 * pass_spp or spp % (2 * pass_spp):
-        raise ValueError(f"reference spp must be a multiple of {2 * pass_spp} (two halves of passes of {pass_spp}), got {spp}")
+    check_reference_spp(spp, pass_spp)
     cached = None
     if cache_dir is not None:
         versions = check_backend(threads)
@@ -161,10 +164,15 @@ def reference_image(
     return Reference(halves)
 
 
-def _mse(rgba: np.ndarray, ref: Reference) -> float:
+def _tone_mapped_mse(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean squared difference of two ``(h, w, 4)`` linear images once tone-mapped."""
     from .render import tone_mapped
 
-    return float(np.mean((tone_mapped(rgba).astype(np.float64) - tone_mapped(ref.image)) ** 2))
+    return float(np.mean((tone_mapped(a).astype(np.float64) - tone_mapped(b)) ** 2))
+
+
+def _mse(rgba: np.ndarray, ref: Reference) -> float:
+    return _tone_mapped_mse(rgba, ref.image)
 
 
 def _db(mse: float) -> float:
@@ -423,4 +431,4 @@ def _blender_side_by_side(
             "lead": benchmark_blender.lead(ours, cycles["runs"])}
 
 
-__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "Reference", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]
+__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "Reference", "check_reference_spp", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]

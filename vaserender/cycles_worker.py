@@ -26,13 +26,18 @@ import numpy as np
 from mathutils import Matrix
 
 
-def _material_emission(name, colour, strength):
-    """An emitter lit on its front side only (Mitsuba's area lights emit one way)."""
+def _node_material(name):
+    """A material with an empty node tree but its output: ``(material, nodes, links, output)``."""
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     nodes.clear()
-    out = nodes.new("ShaderNodeOutputMaterial")
+    return mat, nodes, links, nodes.new("ShaderNodeOutputMaterial")
+
+
+def _material_emission(name, colour, strength):
+    """An emitter lit on its front side only (Mitsuba's area lights emit one way)."""
+    mat, nodes, links, out = _node_material(name)
     front = nodes.new("ShaderNodeEmission")
     front.inputs["Color"].default_value = (*colour, 1.0)
     front.inputs["Strength"].default_value = strength
@@ -48,11 +53,7 @@ def _material_emission(name, colour, strength):
 
 
 def _material_diffuse(name, colour):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nodes, links = mat.node_tree.nodes, mat.node_tree.links
-    nodes.clear()
-    out = nodes.new("ShaderNodeOutputMaterial")
+    mat, nodes, links, out = _node_material(name)
     bsdf = nodes.new("ShaderNodeBsdfDiffuse")
     bsdf.inputs["Color"].default_value = (*colour, 1.0)
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])

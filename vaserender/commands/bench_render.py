@@ -72,8 +72,12 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
         checkpoints = tuple(int(v) for v in memory.split(",") if v.strip())
     except ValueError:
         raise UsageError(f"--memory must be comma-separated integers, got {memory!r}") from None
-    if reference_spp % 128:
-        raise UsageError(f"--reference-spp must be a multiple of 128 (two halves of passes of 64), got {reference_spp}")
+    from ..benchmark_render import check_reference_spp
+
+    try:
+        check_reference_spp(reference_spp)
+    except ValueError as err:
+        raise UsageError(f"--reference-spp: {err}") from None
     if blender:
         from ..benchmark_blender import check_python, check_studio
 

@@ -141,7 +141,26 @@ def test_every_descriptor_is_finite(rng):
     g = sample(rng, 300)
     values = descriptor_values(profiles(g), measures(g), tuple(DESCRIPTORS))
     assert np.isfinite(values).all()
-    assert ((values[:, 0] >= 0) & (values[:, 0] <= 1)).all()
+    widest = values[:, list(DESCRIPTORS).index("widest_height")]
+    assert ((widest >= 0) & (widest <= 1)).all()
+
+
+def test_bulge_and_taper_read_the_profile(rng):
+    """Turning a vase over negates its taper and keeps its bulge; a straight profile has no bulge."""
+    from vaserender.map_elites import descriptor_values
+    from vaserender.measures import measures
+    from vaserender.profile import profiles
+
+    g = sample(rng, 200)
+    names = ("bulge", "taper")
+    up = descriptor_values(profiles(g), measures(g), names)
+    down = descriptor_values(profiles(g.flip()), measures(g.flip()), names)
+    np.testing.assert_allclose(down[:, 0], up[:, 0], atol=1e-9)
+    np.testing.assert_allclose(down[:, 1], -up[:, 1], atol=1e-9)
+    radius = profiles(g).radius
+    middle_minus_ends = radius[:, 12:38].mean(1) - np.r_["1", radius[:, :12], radius[:, 38:]].mean(1)
+    np.testing.assert_allclose(up[:, 0], middle_minus_ends)
+    assert np.corrcoef(up[:, 1], radius[:, -1] - radius[:, 0])[0, 1] > 0.5  # wider rim: positive taper
 
 
 def test_cli_map_elites_select_and_pictures(tmp_path):
@@ -197,25 +216,76 @@ def test_cli_bad_input_exits_non_zero_and_writes_nothing(tmp_path):
     assert res.exit_code == 0, res.output
 
 
-def test_bench_diversity_reports_both_methods():
+def test_bench_diversity_reports_both_methods_against_both_baselines():
     res = run("bench", "diversity", "--seeds", "1", "--generations", 3, "-k", 4)
     assert res.exit_code == 0, res.output
     report = json.loads(res.output)
-    run_ = report["runs"][0]
-    assert run_["ga"]["evaluations"] == 20 + 3 * 60
-    assert run_["map_elites"]["evaluations"] <= run_["ga"]["evaluations"]
-    for key in ("mean_fitness", "mean_pairwise_difference", "distinct_designs", "coverage"):
-        assert key in run_["ga"] and key in run_["map_elites"]
-    assert {"fitness_ratio", "pairwise_difference_ratio"} <= set(report["average"])
+    one_run = 20 + 3 * 60
+    for baseline, budget in (("population", one_run), ("runs", 4 * one_run)):
+        seed = report["runs"][0]["comparisons"][baseline]
+        assert seed["ga"]["evaluations"] == budget
+        assert budget - 100 < seed["map_elites"]["evaluations"] <= budget
+        for key in ("mean_fitness", "mean_pairwise_difference", "distinct_designs", "coverage"):
+            assert key in seed["ga"] and key in seed["map_elites"]
+        average = report["comparisons"][baseline]
+        assert {"fitness_ratio", "pairwise_difference_ratio"} <= set(average)
+        assert average["fitness_ratio"] == pytest.approx(
+            average["map_elites"]["mean_fitness"] / average["ga"]["mean_fitness"], rel=1e-3)
+    # The best vase of each of 4 runs is at least as good, on average, as the top 4 of one run.
+    runs, population = (report["runs"][0]["comparisons"][b]["ga"] for b in ("runs", "population"))
+    assert runs["vases"] == population["vases"] == 4
+    assert runs["mean_fitness"] >= population["mean_fitness"] - 0.2
+    # Each baseline has its own stream: run alone, it gives the same figures.
+    alone = json.loads(run("bench", "diversity", "--seeds", "1", "--generations", 3, "-k", 4,
+                           "--baseline", "runs").output)
+
+    def figures(comparison):
+        return {m: {k: v for k, v in comparison[m].items() if k != "seconds"} for m in ("ga", "map_elites")}
+
+    assert figures(alone["runs"][0]["comparisons"]["runs"]) == figures(report["runs"][0]["comparisons"]["runs"])
 
 
 def test_bench_diversity_trade_off_keeps_every_pair_apart():
-    res = run("bench", "diversity", "--seeds", "2", "--generations", 3, "-k", 4)
+    res = run("bench", "diversity", "--seeds", "2", "--generations", 3, "-k", 4, "--baseline", "population")
     assert res.exit_code == 0, res.output
-    rows = json.loads(res.output)["trade_off"]
-    assert [r["threshold"] for r in rows] == [10.0, 15.0, 20.0, 25.0, 30.0]
+    report = json.loads(res.output)
+    assert set(report["comparisons"]) == {"population"}
+    average = report["comparisons"]["population"]
+    rows = average["trade_off"]
+    assert [r["threshold"] for r in rows] == [6.0, 7.0, 8.0, 9.0, 10.0, 15.0, 20.0, 25.0, 30.0]
     for row in rows:
         assert 1 <= row["vases"] <= 4
         if row["vases"] >= 2:  # every pair is at least the threshold apart, so is their mean
             assert row["mean_pairwise_difference_invariant"] >= row["threshold"]
         assert {"fitness_ratio", "pairwise_difference_ratio_invariant"} <= set(row)
+        met = (row["vases"] == 4 and row["fitness_ratio"] >= 0.9
+               and row["pairwise_difference_ratio_invariant"] >= 2.0)
+        assert row["target_met_invariant"] == met
+    assert average["target"]["met_invariant_at_thresholds"] == [r["threshold"] for r in rows if r["target_met_invariant"]]
+
+
+def test_bench_diversity_refuses_an_unknown_baseline():
+    res = run("bench", "diversity", "--seeds", "1", "--baseline", "islands")
+    assert res.exit_code == 2
+    assert "--baseline" in res.output and "islands" in res.output
+
+
+def test_bench_diversity_sheets_show_every_set(tmp_path):
+    from PIL import Image
+
+    folder = tmp_path / "sheets"
+    res = run("bench", "diversity", "--seeds", "3", "--generations", 2, "-k", 3, "--sheets", folder)
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == json.loads(res.output)["sheets"]["files"] == [
+        "seed3-population-ga.png", "seed3-population-map-elites.png", "seed3-runs-ga.png", "seed3-runs-map-elites.png"]
+    for name in names:
+        with Image.open(folder / name) as image:
+            pixels = np.asarray(image.convert("L"))
+        assert pixels.min() < 128 < pixels.max()  # silhouettes drawn on a light ground
+
+    taken = tmp_path / "taken"
+    taken.write_text("keep me")
+    res = run("bench", "diversity", "--seeds", "3", "--generations", 2, "-k", 3, "--sheets", taken)
+    assert res.exit_code == 2 and "--sheets" in res.output
+    assert taken.read_text() == "keep me"

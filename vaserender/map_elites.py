@@ -58,6 +58,9 @@ class Descriptor:
     description: str
 
 
+_QUARTER = 12  # nodes at each end of the 50 that count as "ends" for the bulge
+
+
 def _widest_height(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
     widest = np.argmax(p.radius, axis=1)
     return np.take_along_axis(p.height, widest[:, None], axis=1)[:, 0] / p.height[:, -1]
@@ -65,6 +68,17 @@ def _widest_height(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
 
 def _rim_to_base(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.log2(p.radius[:, -1] / p.radius[:, 0])
+
+
+def _bulge(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
+    middle = p.radius[:, _QUARTER:-_QUARTER].mean(axis=1)
+    ends = np.concatenate([p.radius[:, :_QUARTER], p.radius[:, -_QUARTER:]], axis=1).mean(axis=1)
+    return middle - ends
+
+
+def _taper(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
+    half = p.radius.shape[1] // 2
+    return p.radius[:, half:].mean(axis=1) - p.radius[:, :half].mean(axis=1)
 
 
 def _n_points(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -87,6 +101,12 @@ def _fullness(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
 DESCRIPTORS: dict[str, Descriptor] = {
     d.name: d
     for d in (
+        Descriptor("bulge", _bulge, -0.65, 0.65, 12,
+                   "mean radius of the middle 26 nodes minus that of the 12 at each end "
+                   "(positive: a bellied vase; negative: a waisted one)"),
+        Descriptor("taper", _taper, -0.85, 0.85, 12,
+                   "mean radius of the upper 25 nodes minus that of the lower 25 "
+                   "(positive: wider at the top; negative: wider at the base)"),
         Descriptor("widest_height", _widest_height, 0.0, 1.0, 12,
                    "height of the widest node as a fraction of the vase's height (0 base, 1 rim)"),
         Descriptor("rim_to_base", _rim_to_base, -2.0, 2.0, 12,
@@ -101,7 +121,11 @@ DESCRIPTORS: dict[str, Descriptor] = {
                    "mean radius over widest radius (low: a slim vase with a bulge; 1: a cylinder)"),
     )
 }
-DEFAULT_DESCRIPTORS = ("widest_height", "rim_to_base")
+#: Taper is the second principal mode of random profiles (correlation 0.998; 31 % of
+#: their variance) and bulge follows the first (0.75; 47 %), so cells far apart hold
+#: vases far apart in ``D``; a selection from this grid keeps more fitness at a given
+#: diversity than one from widest_height x rim_to_base (``vaserender bench diversity``).
+DEFAULT_DESCRIPTORS = ("bulge", "taper")
 
 
 @dataclass(frozen=True)
@@ -123,7 +147,7 @@ class MapElitesParams:
     emitters: int = 4
     batch_size: int = 25
     iterations: int = 60
-    sigma: float = 0.2
+    sigma: float = 0.1
     line_sigma: float = 0.3
     flip: float = 0.2
     orientation_flip: float = 0.5

@@ -113,13 +113,13 @@ def measure(genotype_file: Path, output: Path, weights_spec: str, standardisatio
 @click.option("--initial", type=click.Path(path_type=Path), default=None, help="Start from these genotypes instead of a random population.")
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None)
 @click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL/Parquet of the final population (map-elites: the archive); a .run.json record is written beside it.")
-@click.option("--descriptors", default=None, help="map-elites: comma-separated behaviour descriptors [default: widest_height,rim_to_base].")
+@click.option("--descriptors", default=None, help="map-elites: comma-separated behaviour descriptors [default: bulge,taper].")
 @click.option("--cells", default=None, help="map-elites: cells per descriptor, comma-separated [default: each descriptor's own].")
 @click.option("--emitter", type=click.Choice(["iso_line", "gaussian", "cma_me"]), default=None, help="map-elites: the pyribs emitter [default: iso_line].")
 @click.option("--emitters", type=click.IntRange(1, 1000), default=None, help="map-elites: number of emitters [default: 4].")
 @click.option("--batch-size", type=click.IntRange(1, 100_000), default=None, help="map-elites: vases per emitter per iteration [default: 25].")
 @click.option("--iterations", type=click.IntRange(1, 1_000_000), default=None, help="map-elites: iterations [default: 60, i.e. 6000 evaluations].")
-@click.option("--sigma", type=click.FloatRange(0, min_open=True), default=None, help="map-elites: mutation step of the emitters [default: 0.2].")
+@click.option("--sigma", type=click.FloatRange(0, min_open=True), default=None, help="map-elites: mutation step of the emitters [default: 0.1].")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, help="map-elites: also draw the archive heat map (PNG).")
 @clean_errors
 def evolve(method, weights_spec, seed, initial, standardisation, output, descriptors, cells, emitter, emitters,

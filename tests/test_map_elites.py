@@ -268,6 +268,23 @@ def test_bench_diversity_refuses_an_unknown_baseline():
     res = run("bench", "diversity", "--seeds", "1", "--baseline", "islands")
     assert res.exit_code == 2
     assert "--baseline" in res.output and "islands" in res.output
+    res = run("bench", "diversity", "--seeds", "1", "--descriptors", "bulge,spout")
+    assert res.exit_code == 1 and "unknown descriptor 'spout'" in res.output
+
+
+def test_bench_diversity_takes_other_descriptors():
+    res = run("bench", "diversity", "--seeds", "1", "--generations", 5, "-k", 3, "--baseline", "population",
+              "--descriptors", "widest_height,rim_to_base")
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.output)
+    assert report["map_elites"]["descriptors"] == ["widest_height", "rim_to_base"]
+    default = json.loads(run("bench", "diversity", "--seeds", "1", "--generations", 5, "-k", 3,
+                             "--baseline", "population").output)
+    assert default["map_elites"]["descriptors"] == ["bulge", "taper"]
+    ours, theirs = (r["runs"][0]["comparisons"]["population"] for r in (report, default))
+    assert ours["ga"]["mean_fitness"] == theirs["ga"]["mean_fitness"]  # the same GA
+    assert [ours["map_elites"][k] for k in ("archive_elites", "mean_fitness")] != [
+        theirs["map_elites"][k] for k in ("archive_elites", "mean_fitness")]  # another grid
 
 
 def test_bench_diversity_sheets_show_every_set(tmp_path):

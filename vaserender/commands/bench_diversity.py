@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any, Mapping
 
 import click
 
@@ -23,13 +24,15 @@ TARGET = {"pairwise_difference_ratio_at_least": 2.0, "fitness_ratio_at_least": 0
 
 
 def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float = 10.0,
-                    generations: int = 100, emitter: str = "iso_line",
+                    generations: int = 100, map_elites: Mapping[str, Any] | None = None,
                     baselines: tuple[str, ...] = tuple(BASELINES),
                     trade_off: tuple[float, ...] = TRADE_OFF, sheets: Path | None = None) -> dict:
     """Per seed and on average: fitness and diversity of ``count`` vases from each method.
 
     Both methods use the same weights (table B with one drawn ``few_points`` weight per
-    seed) and the same budget: against each GA baseline, MAP-Elites gets at most the
+    seed) and the same budget: against each GA baseline, MAP-Elites (``map_elites``:
+    :class:`~vaserender.map_elites.MapElitesParams` fields other than ``iterations``)
+    gets at most the
     evaluations that baseline used (``count`` runs' worth for ``runs``). The MAP-Elites
     set is :func:`vaserender.map_elites.select` on the archive at ``threshold``;
     ``trade_off`` selects the same archive again at other thresholds, showing what a
@@ -42,6 +45,12 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
 
     from ..io import load_standardisation
 
+    from ..map_elites import MapElitesParams
+
+    options = dict(map_elites or {})
+    if "iterations" in options:
+        raise ValueError("map_elites options must not set iterations: the GA's evaluations set them")
+    template = MapElitesParams(**options)  # checks the options before anything runs
     unknown = [b for b in baselines if b not in BASELINES]
     if unknown or not baselines:
         raise ValueError(f"baselines must be some of {', '.join(BASELINES)}, got {list(baselines)}")
@@ -49,7 +58,7 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
     runs, pictures = [], {}
     for seed in seeds:
         record, sets = _one_seed(seed=seed, count=count, threshold=threshold, generations=generations,
-                                 emitter=emitter, baselines=baselines, trade_off=trade_off, table=table)
+                                 options=options, baselines=baselines, trade_off=trade_off, table=table)
         runs.append(record)
         if sheets is not None:
             pictures.update(_sheets(seed, sets, threshold))
@@ -60,7 +69,6 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
             for name, image in pictures.items():
                 image.save(stage / name, format="PNG")
     comparisons = {b: _average([r["comparisons"][b] for r in runs], trade_off, count) for b in baselines}
-    from ..map_elites import MapElitesParams
 
     return {
         "benchmark": "diversity",
@@ -68,7 +76,7 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
         "threshold": threshold,
         "weights": "final (table B), few_points drawn per seed",
         "ga_generations": generations,
-        "map_elites": {**MapElitesParams(emitter=emitter).to_dict(),
+        "map_elites": {**template.to_dict(),
                        "iterations": "the baseline's GA evaluations // (emitters * batch_size)"},
         "baselines": {b: BASELINES[b] for b in baselines},
         "seeds": list(seeds),
@@ -94,7 +102,7 @@ def _sheets(seed: int, sets: dict, threshold: float) -> dict:
     return out
 
 
-def _one_seed(*, seed, count, threshold, generations, emitter, baselines, trade_off, table) -> dict:
+def _one_seed(*, seed, count, threshold, generations, options, baselines, trade_off, table) -> tuple[dict, dict]:
     """One seed's weights and, per baseline, a GA set against a MAP-Elites set.
 
     Each baseline draws from its own stream (the seed and the baseline's place in
@@ -134,8 +142,8 @@ def _one_seed(*, seed, count, threshold, generations, emitter, baselines, trade_
             population_designs = None
         ga_seconds = time.perf_counter() - start
 
-        base = MapElitesParams(emitter=emitter)
-        params = MapElitesParams(emitter=emitter, iterations=max(1, evaluations // (base.emitters * base.batch_size)))
+        base = MapElitesParams(**options)
+        params = MapElitesParams(**options, iterations=max(1, evaluations // (base.emitters * base.batch_size)))
         start = time.perf_counter()
         qd = map_elites(rng, params=params, weights=weights, standardisation=table)
         qd_seconds = time.perf_counter() - start
@@ -225,13 +233,14 @@ def _ratios(ga: dict, qd: dict) -> dict:
               help="Selection threshold (orientation-invariant D) of the MAP-Elites set.")
 @click.option("--generations", type=click.IntRange(1, 100_000), default=100, show_default=True, help="Generations of each GA run.")
 @click.option("--emitter", type=click.Choice(["iso_line", "gaussian", "cma_me"]), default="iso_line", show_default=True)
+@click.option("--descriptors", default=None, help="MAP-Elites behaviour descriptors, comma-separated [default: bulge,taper].")
 @click.option("--baseline", "baselines", multiple=True, type=click.Choice(list(BASELINES)),
               help="GA baseline(s) to compare against; default both. "
                    "population: top vases of one run; runs: the best vase of each of --count runs.")
 @click.option("--sheets", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Folder for a contact sheet of every set compared (seed, baseline, method).")
 @clean_errors
-def diversity(seeds: str, count: int, threshold: float, generations: int, emitter: str,
+def diversity(seeds: str, count: int, threshold: float, generations: int, emitter: str, descriptors: str | None,
               baselines: tuple[str, ...], sheets: Path | None) -> None:
     """Fitness and diversity of 10 vases: final-method GA against a MAP-Elites archive.
 
@@ -248,6 +257,15 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
         raise UsageError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
     if any(s < 0 for s in seed_list):
         raise UsageError("--seeds must be >= 0")
+    options = {"emitter": emitter}
+    if descriptors is not None:
+        options["descriptors"] = tuple(d.strip() for d in descriptors.split(",") if d.strip())
+    try:
+        from ..map_elites import MapElitesParams
+
+        MapElitesParams(**options)
+    except ValueError as err:
+        raise UsageError(f"--descriptors: {err}") from None
     report = bench_diversity(seeds=seed_list, count=count, threshold=threshold, generations=generations,
-                             emitter=emitter, baselines=baselines or tuple(BASELINES), sheets=sheets)
+                             map_elites=options, baselines=baselines or tuple(BASELINES), sheets=sheets)
     click.echo(json.dumps(report, indent=2, allow_nan=False))

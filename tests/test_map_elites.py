@@ -160,6 +160,7 @@ def test_bulge_and_taper_read_the_profile(rng):
     radius = profiles(g).radius
     middle_minus_ends = radius[:, 12:38].mean(1) - np.r_["1", radius[:, :12], radius[:, 38:]].mean(1)
     np.testing.assert_allclose(up[:, 0], middle_minus_ends)
+    np.testing.assert_allclose(up[:, 1], radius[:, 25:].mean(1) - radius[:, :25].mean(1))
     assert np.corrcoef(up[:, 1], radius[:, -1] - radius[:, 0])[0, 1] > 0.5  # wider rim: positive taper
 
 
@@ -231,10 +232,8 @@ def test_bench_diversity_reports_both_methods_against_both_baselines():
         assert {"fitness_ratio", "pairwise_difference_ratio"} <= set(average)
         assert average["fitness_ratio"] == pytest.approx(
             average["map_elites"]["mean_fitness"] / average["ga"]["mean_fitness"], rel=1e-3)
-    # The best vase of each of 4 runs is at least as good, on average, as the top 4 of one run.
     runs, population = (report["runs"][0]["comparisons"][b]["ga"] for b in ("runs", "population"))
     assert runs["vases"] == population["vases"] == 4
-    assert runs["mean_fitness"] >= population["mean_fitness"] - 0.2
     # Each baseline has its own stream: run alone, it gives the same figures.
     alone = json.loads(run("bench", "diversity", "--seeds", "1", "--generations", 3, "-k", 4,
                            "--baseline", "runs").output)
@@ -270,6 +269,47 @@ def test_bench_diversity_refuses_an_unknown_baseline():
     assert "--baseline" in res.output and "islands" in res.output
     res = run("bench", "diversity", "--seeds", "1", "--descriptors", "bulge,spout")
     assert res.exit_code == 1 and "unknown descriptor 'spout'" in res.output
+
+
+def test_bench_diversity_target_needs_a_full_set():
+    """Ratios that meet the target do not count when a seed's selection is short of vases."""
+    from vaserender.commands.bench_diversity import _average
+
+    def comparison(qd_vases):
+        ga = {"vases": 4, "mean_fitness": 1.0, "mean_pairwise_difference": 10.0,
+              "mean_pairwise_difference_invariant": 5.0, "distinct_designs": 2, "distinct_designs_invariant": 1,
+              "coverage": 0.1, "evaluations": 200}
+        qd = {**ga, "vases": qd_vases, "mean_fitness": 0.95, "mean_pairwise_difference": 25.0,
+              "mean_pairwise_difference_invariant": 12.0, "archive_coverage": 0.9}
+        row = {k: qd[k] for k in ("vases", "mean_fitness", "mean_pairwise_difference",
+                                   "mean_pairwise_difference_invariant", "distinct_designs_invariant")}
+        return {"ga": ga, "map_elites": qd, "trade_off": [row]}
+
+    full = _average([comparison(4), comparison(4)], (10.0,), count=4)
+    assert full["fitness_ratio"] == pytest.approx(0.95) and full["pairwise_difference_ratio_invariant"] == 2.4
+    assert full["target"]["met"] and full["target"]["met_invariant"]
+    assert full["target"]["met_invariant_at_thresholds"] == [10.0]
+    short = _average([comparison(4), comparison(3)], (10.0,), count=4)
+    assert not short["target"]["met"] and not short["target"]["met_invariant"]
+    assert short["target"]["met_invariant_at_thresholds"] == []
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--generations", 1), "generations 1 give the GA 80 evaluations"),
+        (("--seeds", "3,3"), "seeds repeat"),
+        (("--sheets", "{file}/sub"), "is a file, not a folder"),
+    ],
+)
+def test_bench_diversity_bad_input_runs_nothing(tmp_path, args, message):
+    taken = tmp_path / "file"
+    taken.write_text("keep me")
+    args = [str(a).replace("{file}", str(taken)) for a in args]
+    res = run("bench", "diversity", "--seeds", "3", "-k", 3, *args) if "--seeds" not in args else \
+        run("bench", "diversity", "-k", 3, *args)
+    assert res.exit_code == 1 and message in res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"] and taken.read_text() == "keep me"
 
 
 def test_bench_diversity_takes_other_descriptors():

@@ -58,7 +58,7 @@ class Descriptor:
     description: str
 
 
-_QUARTER = 12  # nodes at each end of the 50 that count as "ends" for the bulge
+_END_NODES = 12  # nodes at each end of the 50 that count as "ends" for the bulge
 
 
 def _widest_height(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -71,8 +71,8 @@ def _rim_to_base(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 def _bulge(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
-    middle = p.radius[:, _QUARTER:-_QUARTER].mean(axis=1)
-    ends = np.concatenate([p.radius[:, :_QUARTER], p.radius[:, -_QUARTER:]], axis=1).mean(axis=1)
+    middle = p.radius[:, _END_NODES:-_END_NODES].mean(axis=1)
+    ends = np.concatenate([p.radius[:, :_END_NODES], p.radius[:, -_END_NODES:]], axis=1).mean(axis=1)
     return middle - ends
 
 
@@ -121,10 +121,11 @@ DESCRIPTORS: dict[str, Descriptor] = {
                    "mean radius over widest radius (low: a slim vase with a bulge; 1: a cylinder)"),
     )
 }
-#: Taper is the second principal mode of random profiles (correlation 0.998; 31 % of
-#: their variance) and bulge follows the first (0.75; 47 %), so cells far apart hold
-#: vases far apart in ``D``; a selection from this grid keeps more fitness at a given
-#: diversity than one from widest_height x rim_to_base (``vaserender bench diversity``).
+#: Over valid random profiles (maximum radius <= 2), taper is the second principal
+#: mode (correlation 0.998; 31 % of their variance) and bulge follows the first (0.75;
+#: 47 %), so cells far apart hold vases far apart in ``D``; a selection from this grid
+#: keeps more fitness at a given diversity than one from widest_height x rim_to_base
+#: (``vaserender bench diversity``).
 DEFAULT_DESCRIPTORS = ("bulge", "taper")
 
 

@@ -23,67 +23,83 @@ BASELINES = {
 TARGET = {"pairwise_difference_ratio_at_least": 2.0, "fitness_ratio_at_least": 0.9}
 
 
+def check_inputs(*, seeds: tuple[int, ...], count: int, generations: int,
+                 map_elites: Mapping[str, Any], baselines: tuple[str, ...]) -> None:
+    """Raise ``ValueError`` naming the first bad input, before anything runs."""
+    from ..evolve import EvolutionParams
+    from ..map_elites import MapElitesParams
+
+    if not seeds or any(s < 0 for s in seeds):
+        raise ValueError(f"seeds must be one or more integers >= 0, got {list(seeds)}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds repeat: {list(seeds)}")
+    unknown = [b for b in baselines if b not in BASELINES]
+    if unknown or not baselines:
+        raise ValueError(f"baselines must be some of {', '.join(BASELINES)}, got {list(baselines)}")
+    if "iterations" in map_elites:
+        raise ValueError("the MAP-Elites options must not set iterations: the GA's evaluations set them")
+    qd = MapElitesParams(**map_elites)
+    per_iteration = qd.emitters * qd.batch_size
+    one_run = _evaluations(EvolutionParams(method="final", generations=generations))
+    if one_run < per_iteration:
+        raise ValueError(f"generations {generations} give the GA {one_run} evaluations, fewer than one "
+                         f"MAP-Elites iteration ({per_iteration}); use more generations")
+    if count < 2:
+        raise ValueError(f"count must be >= 2, got {count}")
+
+
+def _evaluations(params) -> int:
+    """Vases one GA run scores: the initial population, then its children every generation."""
+    return params.population * (1 + params.generations * params.children_per_parent)
+
+
 def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float = 10.0,
                     generations: int = 100, map_elites: Mapping[str, Any] | None = None,
                     baselines: tuple[str, ...] = tuple(BASELINES),
-                    trade_off: tuple[float, ...] = TRADE_OFF, sheets: Path | None = None) -> dict:
+                    trade_off: tuple[float, ...] = TRADE_OFF) -> tuple[dict, dict]:
     """Per seed and on average: fitness and diversity of ``count`` vases from each method.
 
     Both methods use the same weights (table B with one drawn ``few_points`` weight per
     seed) and the same budget: against each GA baseline, MAP-Elites (``map_elites``:
     :class:`~vaserender.map_elites.MapElitesParams` fields other than ``iterations``)
-    gets at most the
-    evaluations that baseline used (``count`` runs' worth for ``runs``). The MAP-Elites
-    set is :func:`vaserender.map_elites.select` on the archive at ``threshold``;
-    ``trade_off`` selects the same archive again at other thresholds, showing what a
-    more or less diverse set costs in fitness (no extra evaluations). Coverage of every
-    set is measured on the archive's grid. With ``sheets``, a contact sheet of each
-    set (``seed{S}-{baseline}-ga.png`` and ``-map-elites.png``) goes into that folder,
-    all of them or none.
+    gets as many whole iterations as fit in the evaluations that baseline used
+    (``count`` runs' worth for ``runs``). The MAP-Elites set is
+    :func:`vaserender.map_elites.select` on the archive at ``threshold``, which is also
+    the distance below which two vases count as one design; ``trade_off`` selects the
+    same archive again at other thresholds, showing what a more or less diverse set
+    costs in fitness (no extra evaluations). Coverage of every set is measured on the
+    archive's grid.
+
+    Returns the report and ``{file name: PIL image}``, a contact sheet of every set
+    compared (``seed{S}-{baseline}-ga.png`` and ``-map-elites.png``).
     """
-    import numpy as np
-
     from ..io import load_standardisation
-
     from ..map_elites import MapElitesParams
 
     options = dict(map_elites or {})
-    if "iterations" in options:
-        raise ValueError("map_elites options must not set iterations: the GA's evaluations set them")
-    template = MapElitesParams(**options)  # checks the options before anything runs
-    unknown = [b for b in baselines if b not in BASELINES]
-    if unknown or not baselines:
-        raise ValueError(f"baselines must be some of {', '.join(BASELINES)}, got {list(baselines)}")
+    baselines = tuple(dict.fromkeys(baselines))
+    check_inputs(seeds=seeds, count=count, generations=generations, map_elites=options, baselines=baselines)
     table = load_standardisation()
     runs, pictures = [], {}
     for seed in seeds:
         record, sets = _one_seed(seed=seed, count=count, threshold=threshold, generations=generations,
                                  options=options, baselines=baselines, trade_off=trade_off, table=table)
         runs.append(record)
-        if sheets is not None:
-            pictures.update(_sheets(seed, sets, threshold))
-    if sheets is not None:
-        from .. import io
-
-        with io.staged_files(sheets) as stage:
-            for name, image in pictures.items():
-                image.save(stage / name, format="PNG")
-    comparisons = {b: _average([r["comparisons"][b] for r in runs], trade_off, count) for b in baselines}
-
-    return {
+        pictures.update(_sheets(seed, sets, threshold))
+    report = {
         "benchmark": "diversity",
         "set_size": count,
         "threshold": threshold,
         "weights": "final (table B), few_points drawn per seed",
         "ga_generations": generations,
-        "map_elites": {**template.to_dict(),
+        "map_elites": {**MapElitesParams(**options).to_dict(),
                        "iterations": "the baseline's GA evaluations // (emitters * batch_size)"},
         "baselines": {b: BASELINES[b] for b in baselines},
         "seeds": list(seeds),
-        "comparisons": comparisons,
+        "comparisons": {b: _average([r["comparisons"][b] for r in runs], trade_off, count) for b in baselines},
         "runs": runs,
-        **({"sheets": {"folder": str(sheets), "files": sorted(pictures)}} if sheets is not None else {}),
     }
+    return report, pictures
 
 
 def _sheets(seed: int, sets: dict, threshold: float) -> dict:
@@ -105,8 +121,9 @@ def _sheets(seed: int, sets: dict, threshold: float) -> dict:
 def _one_seed(*, seed, count, threshold, generations, options, baselines, trade_off, table) -> tuple[dict, dict]:
     """One seed's weights and, per baseline, a GA set against a MAP-Elites set.
 
-    Each baseline draws from its own stream (the seed and the baseline's place in
-    :data:`BASELINES`), so its figures do not depend on which others are run.
+    The seed's ``SeedSequence`` is split into one stream for the weights and one per
+    entry of :data:`BASELINES` (each split again for the GA and MAP-Elites), so a
+    baseline's figures do not depend on which others are run.
     """
     import time
 
@@ -120,22 +137,22 @@ def _one_seed(*, seed, count, threshold, generations, options, baselines, trade_
     from ..profile import profiles
     from ..scores import FINAL
 
-    weights = run_weights(FINAL, EvolutionParams(method="final"), np.random.default_rng(seed))
+    weight_stream, *baseline_streams = np.random.SeedSequence(seed).spawn(1 + len(BASELINES))
+    weights = run_weights(FINAL, EvolutionParams(method="final"), np.random.default_rng(weight_stream))
     ga_params = EvolutionParams(method="final", generations=generations, few_points_spread=0.0)
     out = {"seed": seed, "few_points_weight": weights.get("few_points"), "comparisons": {}}
     sets = {}
     for baseline in baselines:
-        rng = np.random.default_rng([seed, list(BASELINES).index(baseline)])
+        ga_stream, qd_stream = baseline_streams[list(BASELINES).index(baseline)].spawn(2)
         start = time.perf_counter()
         if baseline == "population":
-            ga = evolve(rng, params=ga_params, weights=weights, standardisation=table)
+            ga = evolve(np.random.default_rng(ga_stream), params=ga_params, weights=weights, standardisation=table)
             ga_set, ga_fitness, evaluations = ga.population[:count], ga.fitness[:count], ga.evaluations
             population_designs = diversity.distinct_designs(diversity.radii_of(ga.population),
                                                             threshold=threshold, invariant=True)
         else:
-            streams = np.random.SeedSequence(int(rng.integers(2**63))).spawn(count)
             results = [evolve(np.random.default_rng(s), params=ga_params, weights=weights, standardisation=table)
-                       for s in streams]
+                       for s in ga_stream.spawn(count)]
             ga_set = Genotypes.concatenate([r.population[:1] for r in results])
             ga_fitness = np.array([r.fitness[0] for r in results])
             evaluations = sum(r.evaluations for r in results)
@@ -143,9 +160,9 @@ def _one_seed(*, seed, count, threshold, generations, options, baselines, trade_
         ga_seconds = time.perf_counter() - start
 
         base = MapElitesParams(**options)
-        params = MapElitesParams(**options, iterations=max(1, evaluations // (base.emitters * base.batch_size)))
+        params = MapElitesParams(**options, iterations=evaluations // (base.emitters * base.batch_size))
         start = time.perf_counter()
-        qd = map_elites(rng, params=params, weights=weights, standardisation=table)
+        qd = map_elites(np.random.default_rng(qd_stream), params=params, weights=weights, standardisation=table)
         qd_seconds = time.perf_counter() - start
         grid = {"ranges": np.array(params.ranges), "cells": np.array(params.cells)}
 
@@ -166,23 +183,32 @@ def _one_seed(*, seed, count, threshold, generations, options, baselines, trade_
         sweep = []
         for t in trade_off:
             chosen = select(qd, count=count, threshold=t)
-            row = diversity.summary(diversity.radii_of(qd.elites[chosen]), qd.objective[chosen], threshold=t)
-            sweep.append({"threshold": t, **{k: row[k] for k in _SWEEP_KEYS}, **_ratios(ga_summary, row)})
+            # Designs are counted at the bench's threshold, whatever the selection's.
+            row = diversity.summary(diversity.radii_of(qd.elites[chosen]), qd.objective[chosen], threshold=threshold)
+            sweep.append(_curve_row(t, {k: row[k] for k in _SWEEP_KEYS}, ga_summary, count))
         out["comparisons"][baseline] = {"ga": ga_summary, "map_elites": qd_summary,
                                         **_ratios(ga_summary, qd_summary), "trade_off": sweep}
         sets[baseline] = (ga_set, ga_fitness, qd.elites[picked], qd.objective[picked])
     return out, sets
 
 
-_KEYS = ("mean_fitness", "mean_pairwise_difference", "mean_pairwise_difference_invariant",
+_KEYS = ("vases", "mean_fitness", "mean_pairwise_difference", "mean_pairwise_difference_invariant",
          "distinct_designs", "distinct_designs_invariant", "coverage", "evaluations")
-_SWEEP_KEYS = ("vases", "mean_fitness", "mean_pairwise_difference", "mean_pairwise_difference_invariant")
+_SWEEP_KEYS = ("vases", "mean_fitness", "mean_pairwise_difference", "mean_pairwise_difference_invariant",
+               "distinct_designs_invariant")
+
+
+def _curve_row(threshold: float, figures: dict, ga: dict, count: int) -> dict:
+    """One point of a trade-off curve: its figures, the ratios to the GA, and the target."""
+    row = {"threshold": threshold, **figures, **_ratios(ga, figures)}
+    row["target_met_invariant"] = _met(row, figures, "pairwise_difference_ratio_invariant", count)
+    return row
 
 
 def _average(per_seed: list[dict], trade_off: tuple[float, ...], count: int) -> dict:
     """Means over seeds of one baseline's comparison, its trade-off curve and the target.
 
-    A threshold meets the target only where every seed's selection has ``count`` vases.
+    The target counts only where every seed's selection has ``count`` vases.
     """
     import numpy as np
 
@@ -192,31 +218,33 @@ def _average(per_seed: list[dict], trade_off: tuple[float, ...], count: int) -> 
     average = {m: {k: mean([c[m] for c in per_seed], k) for k in _KEYS} for m in ("ga", "map_elites")}
     average["map_elites"]["archive_coverage"] = mean([c["map_elites"] for c in per_seed], "archive_coverage")
     ratios = _ratios(average["ga"], average["map_elites"])
-    curve = []
-    for j, t in enumerate(trade_off):
-        row = {k: mean([c["trade_off"][j] for c in per_seed], k) for k in _SWEEP_KEYS}
-        row = {"threshold": t, **row, **_ratios(average["ga"], row)}
-        row["target_met_invariant"] = row["vases"] >= count and _met(row, "pairwise_difference_ratio_invariant")
-        curve.append(row)
+    curve = [_curve_row(t, {k: mean([c["trade_off"][j] for c in per_seed], k) for k in _SWEEP_KEYS},
+                        average["ga"], count)
+             for j, t in enumerate(trade_off)]
     return {
         **average,
         **ratios,
         "trade_off": curve,
         "target": {**TARGET,
-                   "met": _met(ratios, "pairwise_difference_ratio"),
-                   "met_invariant": _met(ratios, "pairwise_difference_ratio_invariant"),
+                   "met": _met(ratios, average["map_elites"], "pairwise_difference_ratio", count),
+                   "met_invariant": _met(ratios, average["map_elites"], "pairwise_difference_ratio_invariant", count),
                    "met_invariant_at_thresholds": [r["threshold"] for r in curve if r["target_met_invariant"]]},
     }
 
 
-def _met(ratios: dict, difference_key: str) -> bool:
-    return bool(ratios[difference_key] >= TARGET["pairwise_difference_ratio_at_least"]
-                and ratios["fitness_ratio"] >= TARGET["fitness_ratio_at_least"])
+def _met(ratios: dict, figures: dict, difference_key: str, count: int) -> bool:
+    """Whether a full set of ``count`` reaches both halves of :data:`TARGET`."""
+    difference, fitness = ratios[difference_key], ratios["fitness_ratio"]
+    return bool(figures["vases"] >= count and difference is not None and fitness is not None
+                and difference >= TARGET["pairwise_difference_ratio_at_least"]
+                and fitness >= TARGET["fitness_ratio_at_least"])
 
 
 def _ratios(ga: dict, qd: dict) -> dict:
-    def ratio(a: float, b: float) -> float:
-        return round(b / a, 4) if a else float("nan")
+    """MAP-Elites over GA; ``None`` where the GA's figure is not positive (no meaningful ratio)."""
+
+    def ratio(a: float, b: float) -> float | None:
+        return b / a if a > 0 else None
 
     return {
         "fitness_ratio": ratio(ga["mean_fitness"], qd["mean_fitness"]),
@@ -227,10 +255,11 @@ def _ratios(ga: dict, qd: dict) -> dict:
 
 
 @click.command()
-@click.option("--seeds", default="1,2,3,4,5", show_default=True, help="Comma-separated seeds; one comparison per baseline each.")
+@click.option("--seeds", default="1,2,3,4,5", show_default=True, help="Comma-separated distinct seeds; one comparison per baseline each.")
 @click.option("-k", "--count", type=click.IntRange(2, 1000), default=10, show_default=True, help="Vases per set.")
 @click.option("--threshold", type=click.FloatRange(0), default=10.0, show_default=True,
-              help="Selection threshold (orientation-invariant D) of the MAP-Elites set.")
+              help="Orientation-invariant D: the MAP-Elites set's selection threshold, and the distance "
+                   "below which two vases count as one design.")
 @click.option("--generations", type=click.IntRange(1, 100_000), default=100, show_default=True, help="Generations of each GA run.")
 @click.option("--emitter", type=click.Choice(["iso_line", "gaussian", "cma_me"]), default="iso_line", show_default=True)
 @click.option("--descriptors", default=None, help="MAP-Elites behaviour descriptors, comma-separated [default: bulge,taper].")
@@ -249,23 +278,48 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
       vaserender bench diversity --seeds 1,2,3
       vaserender bench diversity --baseline runs --seeds 1,2,3,4,5,6,7,8,9,10 --sheets outputs/diversity
     """
+    from .. import io
     from ._common import UsageError
 
     try:
         seed_list = tuple(int(s) for s in seeds.split(","))
     except ValueError:
         raise UsageError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
-    if any(s < 0 for s in seed_list):
-        raise UsageError("--seeds must be >= 0")
     options = {"emitter": emitter}
     if descriptors is not None:
         options["descriptors"] = tuple(d.strip() for d in descriptors.split(",") if d.strip())
+    baselines = baselines or tuple(BASELINES)
     try:
-        from ..map_elites import MapElitesParams
-
-        MapElitesParams(**options)
+        check_inputs(seeds=seed_list, count=count, generations=generations, map_elites=options, baselines=baselines)
     except ValueError as err:
-        raise UsageError(f"--descriptors: {err}") from None
-    report = bench_diversity(seeds=seed_list, count=count, threshold=threshold, generations=generations,
-                             map_elites=options, baselines=baselines or tuple(BASELINES), sheets=sheets)
-    click.echo(json.dumps(report, indent=2, allow_nan=False))
+        raise UsageError(str(err)) from None
+    if sheets is not None:
+        _check_folder(sheets)
+    report, pictures = bench_diversity(seeds=seed_list, count=count, threshold=threshold, generations=generations,
+                                       map_elites=options, baselines=baselines)
+    if sheets is not None:
+        report["sheets"] = {"folder": str(sheets), "files": sorted(pictures)}
+    text = json.dumps(report, indent=2, allow_nan=False)
+    if sheets is not None:
+        try:
+            with io.staged_files(sheets) as stage:
+                for name, image in pictures.items():
+                    image.save(stage / name, format="PNG")
+        except OSError as err:
+            raise UsageError(f"--sheets {sheets}: cannot write the contact sheets ({err.strerror or err})") from None
+    click.echo(text)
+
+
+def _check_folder(folder: Path) -> None:
+    """Refuse a ``--sheets`` folder that cannot be made, before hours of work."""
+    import os
+
+    from ._common import UsageError
+
+    ancestor = folder.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise UsageError(f"--sheets {folder}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UsageError(f"--sheets {folder}: {ancestor} is not writable")

@@ -187,8 +187,10 @@ def select(vase_file: Path, count: int, threshold: float, weights_spec: str | No
         click.echo(f"warning: only {len(picked)} of the {len(ids)} vases are mutually at least {threshold:g} apart; "
                    f"picked {len(picked)}, not {count}", err=True)
     sub = radii[picked]
-    click.echo(f"picked {len(picked)} vases: mean fitness {score[picked].mean():.4f}, mean pairwise difference "
-               f"{diversity.mean_pairwise_difference(sub):.2f}; wrote {output}" + (f" and {sheet}" if sheet else ""))
+    way = " (either way up)" if invariant else ""
+    click.echo(f"picked {len(picked)} vases: mean fitness {score[picked].mean():.4f}, mean pairwise difference{way} "
+               f"{diversity.mean_pairwise_difference(sub, invariant=invariant):.2f}; wrote {output}"
+               + (f" and {sheet}" if sheet else ""))
 
 
 def _write_rows_and_picture(output: Path, rows: list, image, picture: Path | None) -> None:

@@ -20,6 +20,12 @@ def test_reproducible_from_one_seed():
     assert not a.population == c.population
 
 
+def test_params_count_the_evaluations_a_run_makes():
+    params = EvolutionParams(method="final", population=6, children_per_parent=2, generations=4)
+    result = evolve(np.random.default_rng(1), params=params, weights=FINAL, standardisation=TABLE)
+    assert params.evaluations == result.evaluations == 6 + 4 * 2 * 6
+
+
 @pytest.mark.parametrize("method, weights", [("first", FIRST), ("final", FINAL), ("birkhoff", FIRST)])
 def test_evolution_improves_and_sorts(method, weights):
     params = EvolutionParams(method=method, generations=40)

@@ -306,8 +306,8 @@ def test_bench_diversity_bad_input_runs_nothing(tmp_path, args, message):
     taken = tmp_path / "file"
     taken.write_text("keep me")
     args = [str(a).replace("{file}", str(taken)) for a in args]
-    res = run("bench", "diversity", "--seeds", "3", "-k", 3, *args) if "--seeds" not in args else \
-        run("bench", "diversity", "-k", 3, *args)
+    defaults = [] if "--seeds" in args else ["--seeds", "3"]
+    res = run("bench", "diversity", "-k", 3, *defaults, *args)
     assert res.exit_code == 1 and message in res.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"] and taken.read_text() == "keep me"
 

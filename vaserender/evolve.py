@@ -66,6 +66,11 @@ class EvolutionParams:
             raise ValueError(f"few_points_spread must be >= 0, got {self.few_points_spread}")
 
     @property
+    def evaluations(self) -> int:
+        """Vases one run scores: the initial population, then its children every generation."""
+        return self.population * (1 + self.generations * self.children_per_parent)
+
+    @property
     def penalty_rule(self) -> str:
         return self.penalty or ("linear" if self.method == "first" else "scaled")
 

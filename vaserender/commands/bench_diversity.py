@@ -40,7 +40,7 @@ def check_inputs(*, seeds: tuple[int, ...], count: int, generations: int,
         raise ValueError("the MAP-Elites options must not set iterations: the GA's evaluations set them")
     qd = MapElitesParams(**map_elites)
     per_iteration = qd.emitters * qd.batch_size
-    one_run = _evaluations(EvolutionParams(method="final", generations=generations))
+    one_run = EvolutionParams(method="final", generations=generations).evaluations
     if one_run < per_iteration:
         raise ValueError(f"generations {generations} give the GA {one_run} evaluations, fewer than one "
                          f"MAP-Elites iteration ({per_iteration}); use more generations")
@@ -48,15 +48,10 @@ def check_inputs(*, seeds: tuple[int, ...], count: int, generations: int,
         raise ValueError(f"count must be >= 2, got {count}")
 
 
-def _evaluations(params) -> int:
-    """Vases one GA run scores: the initial population, then its children every generation."""
-    return params.population * (1 + params.generations * params.children_per_parent)
-
-
 def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float = 10.0,
                     generations: int = 100, map_elites: Mapping[str, Any] | None = None,
                     baselines: tuple[str, ...] = tuple(BASELINES),
-                    trade_off: tuple[float, ...] = TRADE_OFF) -> tuple[dict, dict]:
+                    trade_off: tuple[float, ...] = TRADE_OFF, sheets: bool = False) -> tuple[dict, dict]:
     """Per seed and on average: fitness and diversity of ``count`` vases from each method.
 
     Both methods use the same weights (table B with one drawn ``few_points`` weight per
@@ -70,8 +65,9 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
     costs in fitness (no extra evaluations). Coverage of every set is measured on the
     archive's grid.
 
-    Returns the report and ``{file name: PIL image}``, a contact sheet of every set
-    compared (``seed{S}-{baseline}-ga.png`` and ``-map-elites.png``).
+    Returns the report and, with ``sheets``, ``{file name: PIL image}``: a contact
+    sheet of every set compared (``seed{S}-{baseline}-ga.png`` and ``-map-elites.png``);
+    else an empty dict.
     """
     from ..io import load_standardisation
     from ..map_elites import MapElitesParams
@@ -85,7 +81,8 @@ def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float
         record, sets = _one_seed(seed=seed, count=count, threshold=threshold, generations=generations,
                                  options=options, baselines=baselines, trade_off=trade_off, table=table)
         runs.append(record)
-        pictures.update(_sheets(seed, sets, threshold))
+        if sheets:
+            pictures.update(_sheets(seed, sets, threshold))
     report = {
         "benchmark": "diversity",
         "set_size": count,
@@ -279,15 +276,12 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
       vaserender bench diversity --baseline runs --seeds 1,2,3,4,5,6,7,8,9,10 --sheets outputs/diversity
     """
     from .. import io
-    from ._common import UsageError
+    from ._common import UsageError, int_list, name_list
 
-    try:
-        seed_list = tuple(int(s) for s in seeds.split(","))
-    except ValueError:
-        raise UsageError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
+    seed_list = int_list(seeds, "--seeds")
     options = {"emitter": emitter}
     if descriptors is not None:
-        options["descriptors"] = tuple(d.strip() for d in descriptors.split(",") if d.strip())
+        options["descriptors"] = name_list(descriptors)
     baselines = baselines or tuple(BASELINES)
     try:
         check_inputs(seeds=seed_list, count=count, generations=generations, map_elites=options, baselines=baselines)
@@ -296,7 +290,7 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
     if sheets is not None:
         _check_folder(sheets)
     report, pictures = bench_diversity(seeds=seed_list, count=count, threshold=threshold, generations=generations,
-                                       map_elites=options, baselines=baselines)
+                                       map_elites=options, baselines=baselines, sheets=sheets is not None)
     if sheets is not None:
         report["sheets"] = {"folder": str(sheets), "files": sorted(pictures)}
     text = json.dumps(report, indent=2, allow_nan=False)

@@ -8,18 +8,11 @@ from pathlib import Path
 
 import click
 
-from ._common import UsageError, clean_errors
+from ._common import UsageError, clean_errors, int_list, name_list
 
 #: GA options of ``evolve`` that mean nothing to a MAP-Elites run.
 _GA_ONLY = ("population", "children_per_parent", "generations", "gene_mutation", "break_toggle",
             "break_move", "similarity_threshold", "penalty")
-
-
-def _int_list(text: str, option: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(v) for v in text.split(","))
-    except ValueError:
-        raise UsageError(f"{option} must be comma-separated integers, got {text!r}") from None
 
 
 def _check_png(path: Path | None, option: str, output: Path) -> None:
@@ -53,9 +46,9 @@ def evolve_map_elites(*, weights_spec, seed, initial, standardisation, output, o
     given = {"emitter": emitter, "emitters": emitters, "batch_size": batch_size, "iterations": iterations, "sigma": sigma}
     kwargs = {k: v for k, v in given.items() if v is not None}
     if descriptors is not None:
-        kwargs["descriptors"] = tuple(d.strip() for d in descriptors.split(",") if d.strip())
+        kwargs["descriptors"] = name_list(descriptors)
     if cells is not None:
-        kwargs["cells"] = _int_list(cells, "--cells")
+        kwargs["cells"] = int_list(cells, "--cells")
     try:
         params = MapElitesParams(flip=options["flip"], orientation_flip=options["orientation_flip"], **kwargs)
         draw = EvolutionParams(method="final", few_points_base=options["few_points_base"],

@@ -6,7 +6,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from vaserender.genotype import Genotypes  # noqa: E402
+from vaserender.core.genotype import Genotypes  # noqa: E402
 
 
 def make(x, breaks=(0, 0, 0)) -> Genotypes:

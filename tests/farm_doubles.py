@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vaserender.profile import profiles
+from vaserender.core.profile import profiles
 
 
 @dataclass

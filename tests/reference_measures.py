@@ -1,6 +1,6 @@
 """A literal, one-vase-at-a-time reading of SPEC §3–4 in plain Python.
 
-It shares no code with ``vaserender.points`` or ``vaserender.measures``: the tests
+It shares no code with ``vaserender.core.points`` or ``vaserender.core.measures``: the tests
 compare the vectorised batch code against it, vase by vase.
 """
 

@@ -12,7 +12,7 @@ WEB_HEADER = ["participant", "kit_id", "session_seed", "design", "design_educati
 
 
 def build_dataset(tmp: Path, *, count: int = 12, seed: int = 1) -> Path:
-    from vaserender.build import build, load_spec
+    from vaserender.data.build import build, load_spec
 
     spec = load_spec(None, {"seed": seed, "quality": "draft", "size": 32, "sources": [{"kind": "random", "count": count}]}, base=tmp)
     build(spec, tmp / "ds", base=tmp, renderer="farm_doubles:silhouette_renderer", progress=False)

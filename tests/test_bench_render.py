@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from vaserender.benchmark_blender import blender_camera, mitsuba_look_at
-from vaserender.benchmark_render import Reference
+from vaserender.bench.cycles import blender_camera, mitsuba_look_at
+from vaserender.bench.render import Reference
 from vaserender.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +28,7 @@ def test_reference_noise_estimate_recovers_known_noise():
     halves = clean + rng.normal(0.0, sigma, clean.shape).astype(np.float32)
     halves[..., 3] = 1.0  # opaque
     ref = Reference(halves)
-    from vaserender.render import tone_mapped
+    from vaserender.render.mitsuba import tone_mapped
 
     probe = np.ones((2, 1, 4))
     probe[0, 0, :3], probe[1, 0, :3] = 0.3 + 1e-4, 0.3 - 1e-4
@@ -94,10 +94,10 @@ def _blender_python() -> str | None:
 
 @pytest.mark.skipif(_blender_python() is None, reason="no Blender environment (`make blender`)")
 def test_cycles_renders_the_same_studio_picture(tmp_path):
-    from vaserender.benchmark_blender import cycles_job, run_cycles
-    from vaserender.genotype import sample
-    from vaserender.render import Renderer, psnr, tone_mapped
-    from vaserender.studio import load_quality, load_studio
+    from vaserender.bench.cycles import cycles_job, run_cycles
+    from vaserender.core.genotype import sample
+    from vaserender.render.mitsuba import Renderer, psnr, tone_mapped
+    from vaserender.render.studio import load_quality, load_studio
 
     studio, quality = load_studio("catalogue"), load_quality("final")
     vases = sample(np.random.default_rng(4), 1)

@@ -3,9 +3,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vaserender import diversity as dv
-from vaserender.evolve import select as ga_select
-from vaserender.genotype import sample
+from vaserender.search import diversity as dv
+from vaserender.search.ga import select as ga_select
+from vaserender.core.genotype import sample
 
 
 def radii(rng, n, nodes=50):

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from vaserender import io
-from vaserender.evolve import EvolutionParams, crossover, evolve, mutate, select
-from vaserender.genotype import BREAK_HIGH, BREAK_LOW, Genotypes, sample
-from vaserender.profile import profiles
-from vaserender.scores import FINAL, FIRST
+from vaserender.search.ga import EvolutionParams, crossover, evolve, mutate, select
+from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, Genotypes, sample
+from vaserender.core.profile import profiles
+from vaserender.core.scores import FINAL, FIRST
 
 TABLE = io.load_standardisation()
 
@@ -48,7 +48,7 @@ def test_final_method_draws_few_points_weight_per_run():
 
 
 def test_final_method_orientation_correction_favours_positive_orientation_scores():
-    from vaserender.assess import assess
+    from vaserender.core.evaluate import assess
 
     def upright_share(flip_probability):
         shares = []

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vaserender.genotype import BREAK_HIGH, BREAK_LOW, GenotypeError, Genotypes, from_records, sample
+from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, GenotypeError, Genotypes, from_records, sample
 
 from conftest import make
 

@@ -4,14 +4,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from vaserender import diversity as dv
+from vaserender.search import diversity as dv
 from vaserender.cli import main
-from vaserender.genotype import BREAK_HIGH, BREAK_LOW, sample
+from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, sample
+from vaserender.core.measures import measures
 from vaserender.io import load_standardisation
-from vaserender.map_elites import (
+from vaserender.search.map_elites import (
     DESCRIPTORS, SOLUTION_DIM, MapElitesParams, decode, encode, evaluator, map_elites, map_elites_population, select,
 )
-from vaserender.scores import FINAL, orientation_score
+from vaserender.core.scores import FINAL, orientation_score
 
 SMALL = MapElitesParams(emitters=2, batch_size=20, iterations=8, cells=(6, 6))
 
@@ -84,7 +85,7 @@ def test_elites_rescore_to_their_stored_values(table, small_run):
 def test_orientation_is_corrected_as_in_the_final_method(table):
     def negative_share(p):
         r = map_elites(np.random.default_rng(3), params=p, weights=FINAL, standardisation=table)
-        o_flipped = orientation_score(table.apply(__import__("vaserender").measures.measures(r.elites.flip())), FINAL)
+        o_flipped = orientation_score(table.apply(measures(r.elites.flip())), FINAL)
         return r, o_flipped, float((r.orientation < 0).mean())
 
     always = MapElitesParams(emitters=2, batch_size=20, iterations=5, cells=(6, 6), flip=0.0, orientation_flip=1.0)
@@ -134,9 +135,9 @@ def test_bad_parameters(kwargs, message):
 
 
 def test_every_descriptor_is_finite(rng):
-    from vaserender.map_elites import descriptor_values
-    from vaserender.measures import measures
-    from vaserender.profile import profiles
+    from vaserender.search.map_elites import descriptor_values
+    from vaserender.core.measures import measures
+    from vaserender.core.profile import profiles
 
     g = sample(rng, 300)
     values = descriptor_values(profiles(g), measures(g), tuple(DESCRIPTORS))
@@ -147,9 +148,9 @@ def test_every_descriptor_is_finite(rng):
 
 def test_bulge_and_taper_read_the_profile(rng):
     """Turning a vase over negates its taper and keeps its bulge; a straight profile has no bulge."""
-    from vaserender.map_elites import descriptor_values
-    from vaserender.measures import measures
-    from vaserender.profile import profiles
+    from vaserender.search.map_elites import descriptor_values
+    from vaserender.core.measures import measures
+    from vaserender.core.profile import profiles
 
     g = sample(rng, 200)
     names = ("bulge", "taper")
@@ -186,7 +187,7 @@ def test_cli_map_elites_select_and_pictures(tmp_path):
     assert res.exit_code == 0, res.output
     prows = [json.loads(line) for line in picked.read_text().splitlines()]
     assert [r["selection_rank"] for r in prows] == list(range(len(prows)))
-    from vaserender.genotype import from_records
+    from vaserender.core.genotype import from_records
 
     d = dv.pairwise_difference(dv.radii_of(from_records(prows)), invariant=True)
     assert (d[np.triu_indices(len(prows), 1)] >= 10).all()
@@ -273,7 +274,7 @@ def test_bench_diversity_refuses_an_unknown_baseline():
 
 def test_bench_diversity_target_needs_a_full_set():
     """Ratios that meet the target do not count when a seed's selection is short of vases."""
-    from vaserender.commands.bench_diversity import _average
+    from vaserender.cli.bench_diversity import _average
 
     def comparison(qd_vases):
         ga = {"vases": 4, "mean_fitness": 1.0, "mean_pairwise_difference": 10.0,

@@ -5,10 +5,10 @@ import pytest
 from hypothesis import given, settings
 
 import reference_measures as ref
-from vaserender.genotype import sample
-from vaserender.measures import MEASURE_NAMES, measures
-from vaserender.points import characteristic_points
-from vaserender.profile import profiles
+from vaserender.core.genotype import sample
+from vaserender.core.measures import MEASURE_NAMES, measures
+from vaserender.core.points import characteristic_points
+from vaserender.core.profile import profiles
 
 from conftest import make
 from test_genotype import genotypes_strategy

@@ -1,4 +1,4 @@
-"""Tests of vaserender.mesh and vaserender.meshcheck (render meshes, printable solids)."""
+"""Tests of vaserender.geometry.mesh and vaserender.geometry.checks (render meshes, printable solids)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vaserender.genotype import BREAK_HIGH, BREAK_LOW, Genotypes, sample
-from vaserender.mesh import (
+from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, Genotypes, sample
+from vaserender.geometry.mesh import (
     RENDER_WALL,
     MeshError,
     point_segment_distance,
@@ -21,8 +21,8 @@ from vaserender.mesh import (
     revolve,
     section,
 )
-from vaserender.meshcheck import report, signed_volume, topology
-from vaserender.profile import PRINT_MIN_RADIUS, profiles
+from vaserender.geometry.checks import report, signed_volume, topology
+from vaserender.core.profile import PRINT_MIN_RADIUS, profiles
 
 
 def one(x, breaks=(0, 0, 0)) -> Genotypes:
@@ -206,7 +206,7 @@ def test_wall_measure_is_honest():
     prof = profiles(CYLINDER, min_radius=PRINT_MIN_RADIUS, subdivisions=4)
     r, z = prof.radius[0] * 30, prof.height[0] * 30
     sec = section(r, z, prof.corner[0], wall=3.0, base=5.0, offset=2.0)
-    from vaserender.mesh import min_wall
+    from vaserender.geometry.mesh import min_wall
 
     assert min_wall(sec) == pytest.approx(2.0, rel=1e-3)
 

@@ -12,7 +12,7 @@ import trimesh
 from click.testing import CliRunner
 
 from vaserender.cli import main
-from vaserender.genotype import Genotypes, sample
+from vaserender.core.genotype import Genotypes, sample
 from vaserender.io import write_records
 
 

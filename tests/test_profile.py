@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from vaserender.profile import HEIGHT, profiles
+from vaserender.core.profile import HEIGHT, profiles
 
 from conftest import make
 from test_genotype import genotypes_strategy

@@ -1,7 +1,7 @@
 """Renderer, studios and the ``render`` command: tiny renders (32-64 px) only.
 
 Reference statistics live in tests/data/render_reference.json; regenerate them with
-``python -m vaserender.commands.render_refs`` after a deliberate change.
+``python -m vaserender.cli.render_refs`` after a deliberate change.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import pytest
 from click.testing import CliRunner
 
 from vaserender.cli import main
-from vaserender.genotype import Genotypes, sample
+from vaserender.core.genotype import Genotypes, sample
 from vaserender.io import write_records
-from vaserender.profile import profiles
-from vaserender.studio import (
+from vaserender.core.profile import profiles
+from vaserender.render.studio import (
     Camera,
     StudioError,
     available_studios,
@@ -95,7 +95,7 @@ def test_quality_file_is_validated(tmp_path):
 def test_old_llvm_is_refused_with_the_fix(monkeypatch):
     import drjit as dr
 
-    from vaserender import render
+    from vaserender.render import mitsuba as render
 
     monkeypatch.setattr(render, "_backend_checked", {})
     monkeypatch.setattr(dr.detail, "llvm_version", lambda: (15, 0, 7))
@@ -120,14 +120,14 @@ def vases() -> Genotypes:
 
 @pytest.fixture(scope="module")
 def catalogue_standard():
-    from vaserender.render import Renderer
+    from vaserender.render.mitsuba import Renderer
 
     with Renderer(load_studio("catalogue"), load_quality("standard"), size=32, threads=2) as r:
         yield r
 
 
 def test_reference_statistics():
-    from vaserender.commands import render_refs
+    from vaserender.cli import render_refs
 
     reference = json.loads(render_refs.REFERENCE_FILE.read_text())
     stats = render_refs.compute()
@@ -153,7 +153,7 @@ def test_inverted_is_the_flipped_genotype(catalogue_standard, vases):
 
 
 def test_no_recompilation_between_vases(catalogue_standard, vases):
-    from vaserender.render import kernel_log
+    from vaserender.render.mitsuba import kernel_log
 
     catalogue_standard.render(vases, 0, seed=1, aovs=True)  # warm: compiles once
     with kernel_log() as log:
@@ -174,7 +174,7 @@ def test_metadata_records_the_preset(catalogue_standard, vases):
 @pytest.mark.parametrize("kind", ["skin", "solid"])
 def test_silhouette_area_matches_genotype(vases, kind):
     """Orthographic side view at elevation 0: the mask area is 2∫R dH, in pixels, within 2 %."""
-    from vaserender.render import Renderer
+    from vaserender.render.mitsuba import Renderer
 
     studio = load_studio("silhouette")
     studio = dataclasses.replace(studio, camera=Camera(projection="orthographic", elevation=0.0,
@@ -205,7 +205,7 @@ def test_aovs_are_consistent(catalogue_standard, vases):
 
 
 def test_renderer_rejects_bad_arguments(vases):
-    from vaserender.render import Renderer
+    from vaserender.render.mitsuba import Renderer
 
     with pytest.raises(ValueError, match="size"):
         Renderer(load_studio("thesis"), load_quality("draft"), size=0)
@@ -229,7 +229,7 @@ def vase_file(tmp_path, vases) -> Path:
 def test_render_command_writes_named_images(tmp_path, vase_file):
     from PIL import Image
 
-    from vaserender.imageio import read_exr, read_png_metadata
+    from vaserender.render.images import read_exr, read_png_metadata
 
     out = tmp_path / "images"
     result = CliRunner().invoke(main, ["render", str(vase_file), "-o", str(out), "--size", "32",
@@ -289,7 +289,7 @@ def test_render_command_bad_genotypes_and_unwritable_output(tmp_path, vase_file)
 
 def test_scene_lists_lights_in_studio_order_every_time():
     """The emitter order decides which light a random number picks: it must never vary."""
-    from vaserender.render import Renderer
+    from vaserender.render.mitsuba import Renderer
 
     studio = load_studio("catalogue")
     expected = [f"light_{i}" for i in range(len(studio.lights))]
@@ -302,8 +302,8 @@ def test_scene_lists_lights_in_studio_order_every_time():
 def test_plain_backdrop_edges_are_denoised_with_the_picture():
     """On an opaque plain backdrop the picture is denoised whole: compositing the
     backdrop after denoising left the 1-spp silhouette aliased (24-25 dB here)."""
-    from vaserender.benchmark_render import _db, _mse, reference_image
-    from vaserender.render import Renderer
+    from vaserender.bench.render import _db, _mse, reference_image
+    from vaserender.render.mitsuba import Renderer
 
     studio = load_studio("thesis")
     vases = sample(np.random.default_rng(5), 2)

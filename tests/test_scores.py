@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from vaserender import io
-from vaserender.assess import assess
-from vaserender.genotype import sample
-from vaserender.measures import MEASURE_NAMES, measures
-from vaserender.scores import FINAL, FIRST, Weights, WeightsError, constrained, orientation_score, style_score
+from vaserender.core.evaluate import assess
+from vaserender.core.genotype import sample
+from vaserender.core.measures import MEASURE_NAMES, measures
+from vaserender.core.scores import FINAL, FIRST, Weights, WeightsError, constrained, orientation_score, style_score
 
 from conftest import make
 

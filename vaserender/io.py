@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
-from .errors import GenotypeError, InputError
-from .genotype import Genotypes, from_records
+from vaserender.errors import GenotypeError, InputError
+from vaserender.core.genotype import Genotypes, from_records
 
 if TYPE_CHECKING:
-    from .scores import Standardisation, Weights
+    from vaserender.core.scores import Standardisation, Weights
 
 
 @contextlib.contextmanager
@@ -203,7 +203,7 @@ def read_json(path: str | os.PathLike) -> Any:
 
 def load_weights(spec: str) -> "Weights":
     """A weight preset by name (``first``, ``final``) or a JSON weights file."""
-    from .scores import PRESETS, WeightsError, weights_from_mapping
+    from vaserender.core.scores import PRESETS, WeightsError, weights_from_mapping
 
     if spec in PRESETS:
         return PRESETS[spec]
@@ -221,7 +221,7 @@ STANDARDISATION_FILE = Path(__file__).with_name("data") / "standardisation-v1.js
 
 
 def load_standardisation(path: str | os.PathLike | None = None) -> "Standardisation":
-    from .scores import WeightsError, standardisation_from_mapping
+    from vaserender.core.scores import WeightsError, standardisation_from_mapping
 
     path = Path(path) if path is not None else STANDARDISATION_FILE
     try:
@@ -245,7 +245,7 @@ def software_versions() -> dict[str, str]:
 
 
 def _own_version() -> str:
-    from . import __version__
+    from vaserender import __version__
 
     return __version__
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import TRIAL_SIZE
+from vaserender.survey import TRIAL_SIZE
 
 
 def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, size: int = TRIAL_SIZE) -> np.ndarray:

@@ -25,8 +25,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import InputError
-from . import POSITIONS
+from vaserender.errors import InputError
+from vaserender.survey import POSITIONS
 
 WEB_COLUMNS = ("participant", "trial", "item_A", "item_B", "item_C", "item_D", "chosen_position", "chosen_id",
                "response_ms", "attention_check", "attention_passed")
@@ -61,7 +61,7 @@ class Responses:
 
 def read_kit(folder: Path) -> dict[str, Any]:
     """The kit record (``kit.json``) of a kit folder."""
-    from .. import io
+    from vaserender import io
 
     path = Path(folder) / "kit.json"
     kit = io.read_json(path)

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import io
-from ..errors import InputError
-from . import POSITIONS
-from .design import balanced_design
+from vaserender import io
+from vaserender.errors import InputError
+from vaserender.survey import POSITIONS
+from vaserender.survey.design import balanced_design
 
 
 @dataclass(frozen=True)
@@ -111,11 +111,11 @@ def make_kit(dataset: Path, out: Path, *, params: KitParams, texts: Path | None 
                 for p, item in zip(POSITIONS, t["items"]):
                     w.writerow([t["trial"], p, item, t["attention"] or ""])
         if params.print_kit:
-            from .kit_print import write_print_kit
+            from vaserender.survey.kit_print import write_print_kit
 
             write_print_kit(tmp / "print", kit=kit, dataset=Path(dataset), texts=text_html)
         if params.web_kit:
-            from .kit_web import write_web_kit
+            from vaserender.survey.kit_web import write_web_kit
 
             write_web_kit(tmp / "web", kit=kit, dataset=Path(dataset), texts=text_html)
     return kit

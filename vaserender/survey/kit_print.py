@@ -13,8 +13,8 @@ import textwrap
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..plots import load_font
-from . import POSITIONS
+from vaserender.plots.dataset import load_font
+from vaserender.survey import POSITIONS
 
 DPI = 150
 PAGE = (1240, 1754)  # A4 at 150 dpi

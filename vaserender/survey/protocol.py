@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import TRIAL_SIZE
-from .design import adaptive_choose
+from vaserender.survey import TRIAL_SIZE
+from vaserender.survey.design import adaptive_choose
 
 WIN_POINTS = 3.0
 LOSS_POINTS = -1.0

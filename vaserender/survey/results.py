@@ -19,12 +19,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .. import io
-from ..errors import InputError
-from ..scores import PRESETS
-from .fit import WeightFit, logit_weights, plackett_luce, spearman_weights
-from .ingest import read_kit, read_responses, screen_attention
-from .protocol import tally
+from vaserender import io
+from vaserender.errors import InputError
+from vaserender.core.scores import PRESETS
+from vaserender.survey.fit import WeightFit, logit_weights, plackett_luce, spearman_weights
+from vaserender.survey.ingest import read_kit, read_responses, screen_attention
+from vaserender.survey.protocol import tally
 
 
 def ingest(paths: Sequence[Path], *, kit_dir: Path, out: Path, max_failed: int = 0, alpha: float = 0.01) -> dict[str, Any]:
@@ -58,7 +58,7 @@ def ingest(paths: Sequence[Path], *, kit_dir: Path, out: Path, max_failed: int =
         "warnings": responses.warnings, "software": _software(),
         "seconds": round(time.perf_counter() - start, 3),
     }
-    from .plots import strengths_plot
+    from vaserender.plots.survey import strengths_plot
 
     with io.atomic_dir(out) as tmp:
         io.write_json(tmp / "results.json", record)
@@ -79,7 +79,7 @@ def ingest(paths: Sequence[Path], *, kit_dir: Path, out: Path, max_failed: int =
 
 def measure_names(spec: str) -> tuple[str, ...]:
     """A measure set: ``final`` or ``first`` (the measures of that weight table, M1..M9) or ``a,b,...``."""
-    from ..measures import MEASURE_NAMES
+    from vaserender.core.measures import MEASURE_NAMES
 
     if spec in PRESETS:
         return tuple(PRESETS[spec].values)

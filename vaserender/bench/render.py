@@ -1,0 +1,434 @@
+"""The render benchmark: our presets against the naive recipe, side by side in one run.
+
+Measured (never asserted by a test; ``vaserender bench render`` prints the JSON):
+
+* seconds per image, from the mesh to the PNG on disk, each recipe rendering its
+  vases in blocks (two rounds in opposite order, to share the machine's load), for
+  (a) the naive recipe a
+  newcomer writes (a fresh ``mi.load_dict`` scene per image, independent sampler,
+  64 spp, path depth 6) and (b) each quality preset of a long-lived
+  :class:`~vaserender.render.mitsuba.Renderer`; the first image (kernel compilation) is
+  reported apart;
+* the PSNR of each against a high-spp reference of the same scene (tone-mapped
+  images), on the first few vases; the reference is rendered in passes of
+  ``pass_spp`` with the independent sampler and path depth 6;
+* resident memory after N1 and after N2 consecutive renders;
+* optionally, candidate settings (sampler, spp, depth, denoiser) with their time and
+  PSNR: how the presets were chosen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from vaserender.core.genotype import Genotypes, sample
+from vaserender.render.images import write_png
+from vaserender.render.studio import Quality, Studio, load_quality, load_studio
+
+#: (label, overrides of the standard preset) tried when ``candidates`` is on.
+CANDIDATES: list[tuple[str, dict[str, Any]]] = [
+    ("orthogonal 4 spp, depth 6",
+     dict(sampler="orthogonal", spp=4, denoise="none", max_depth=6)),
+    ("orthogonal 25 spp, depth 6",
+     dict(sampler="orthogonal", spp=25, denoise="none", max_depth=6)),
+    ("independent 1 spp + OIDN fast, no guides, depth 6",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=0, max_depth=6)),
+    ("independent 1 spp + OIDN fast, guides 1 spp, depth 4",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=4)),
+    ("independent 1 spp + OIDN fast, guides 1 spp, depth 6",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=6)),
+    ("independent 1 spp + OIDN fast, guides 4 spp, depth 6",
+     dict(sampler="independent", spp=1, denoise="fast", guide_spp=4, max_depth=6)),
+    ("independent 1 spp + OIDN high, guides 1 spp, depth 6",
+     dict(sampler="independent", spp=1, denoise="high", guide_spp=1, max_depth=6)),
+    ("independent 2 spp + OIDN fast, guides 1 spp, depth 6",
+     dict(sampler="independent", spp=2, denoise="fast", guide_spp=1, max_depth=6)),
+    ("orthogonal 4 spp + OIDN fast, guides 4 spp, depth 6",
+     dict(sampler="orthogonal", spp=4, denoise="fast", guide_spp=4, max_depth=6)),
+    ("orthogonal 4 spp + OIDN high, guides 4 spp, depth 6",
+     dict(sampler="orthogonal", spp=4, denoise="high", guide_spp=4, max_depth=6)),
+    ("orthogonal 9 spp + OIDN high, guides 16 spp, depth 6",
+     dict(sampler="orthogonal", spp=9, denoise="high", guide_spp=16, max_depth=6)),
+    ("orthogonal 25 spp + OIDN high, guides 16 spp, depth 6",
+     dict(sampler="orthogonal", spp=25, denoise="high", guide_spp=16, max_depth=6)),
+    ("orthogonal 49 spp + OIDN high, guides 16 spp, depth 8",
+     dict(sampler="orthogonal", spp=49, denoise="high", guide_spp=16, max_depth=8)),
+    ("orthogonal 121 spp + OIDN high, guides 16 spp, depth 8",
+     dict(sampler="orthogonal", spp=121, denoise="high", guide_spp=16, max_depth=8)),
+]
+
+
+def rss_bytes() -> int:
+    """Current resident memory of this process (Linux ``/proc``; max RSS elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "vaserender" / "references"
+
+
+#: Mesh resolution of the references: finer than any preset's, so a preset's coarser
+#: mesh counts in its error.
+REFERENCE_SEGMENTS = 192
+REFERENCE_SUBDIVISIONS = 6
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """A converged image and how noisy it still is.
+
+    ``halves``: ``(2, h, w, 4)`` linear means of the even and of the odd passes.
+    ``image`` is their mean; ``noise_mse`` estimates the tone-mapped mean squared
+    error of ``image`` against the noise-free image: the two halves are independent,
+    each twice as noisy as the whole, so ``MSE(half0, half1) = 4 * noise_mse``.
+    """
+
+    halves: np.ndarray
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.halves.mean(axis=0, dtype=np.float64).astype(np.float32)
+
+    @property
+    def noise_mse(self) -> float:
+        return _tone_mapped_mse(self.halves[0], self.halves[1]) / 4.0
+
+
+def check_reference_spp(spp: int, pass_spp: int = 64) -> None:
+    """Raise ``ValueError`` unless ``spp`` splits into two equal halves of passes of ``pass_spp``."""
+    if spp < 2 * pass_spp or spp % (2 * pass_spp):
+        raise ValueError(f"reference spp must be a multiple of {2 * pass_spp} "
+                         f"(two halves of passes of {pass_spp}), got {spp}")
+
+
+def reference_image(
+    studio: Studio, genotypes: Genotypes, index: int, *, size: int, spp: int, threads: int | None,
+    pass_spp: int = 64, max_depth: int = 6, seed: int = 1_000_003, cache_dir: Path | None = None,
+) -> Reference:
+    """A converged image: ``spp / pass_spp`` (at least 2) independent passes, kept as two halves.
+
+    Independent sampler, path depth ``max_depth``, the mesh at ``REFERENCE_SEGMENTS`` x
+    ``REFERENCE_SUBDIVISIONS``; images with alpha are kept laid over white (opaque). With ``cache_dir``, a reference is kept as ``.npy`` under
+    a key of everything it depends on (studio content, vase, size, spp, depth, mesh,
+    seed, software) and reused.
+    """
+    from vaserender.io import atomic_path
+    from vaserender.render.mitsuba import Renderer, check_backend
+
+    check_reference_spp(spp, pass_spp)
+    cached = None
+    if cache_dir is not None:
+        versions = check_backend(threads)
+        key = "-".join([studio.digest(), genotypes[index].ids()[0], str(size), str(spp), str(pass_spp),
+                        str(max_depth), f"{REFERENCE_SEGMENTS}x{REFERENCE_SUBDIVISIONS}", str(seed),
+                        versions["mitsuba"], versions["drjit"], "halves" if studio.shaded else "halves-coverage"])
+        cached = Path(cache_dir) / f"{key}.npy"
+        if cached.is_file():
+            return Reference(np.load(cached))
+    passes = spp // pass_spp
+    # aov_spp too: a flat studio's image is its coverage pass.
+    quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
+                                  spp=pass_spp, aov_spp=pass_spp, denoise="none", max_depth=max_depth,
+                                  segments=REFERENCE_SEGMENTS, subdivisions=REFERENCE_SUBDIVISIONS)
+    sums = np.zeros((2, size, size, 4), np.float64)
+    with Renderer(studio, quality, size=size, threads=threads) as r:
+        for p in range(passes):
+            rgba = r.render(genotypes, index, seed=seed + p).rgba.astype(np.float64)
+            # Laid over white (as tone_mapped sees it) before averaging: straight colours
+            # of half-covered pixels do not average.
+            a = rgba[..., 3:4]
+            sums[p % 2, ..., :3] += rgba[..., :3] * a + (1.0 - a)
+            sums[p % 2, ..., 3] += 1.0
+    halves = (sums / np.array([(passes + 1) // 2, passes // 2])[:, None, None, None]).astype(np.float32)
+    if cached is not None:
+        with atomic_path(cached) as tmp:
+            with open(tmp, "wb") as f:
+                np.save(f, halves)
+    return Reference(halves)
+
+
+def _tone_mapped_mse(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean squared difference of two ``(h, w, 4)`` linear images once tone-mapped."""
+    from vaserender.render.mitsuba import tone_mapped
+
+    return float(np.mean((tone_mapped(a).astype(np.float64) - tone_mapped(b)) ** 2))
+
+
+def _mse(rgba: np.ndarray, ref: Reference) -> float:
+    return _tone_mapped_mse(rgba, ref.image)
+
+
+def _db(mse: float) -> float:
+    return round(10.0 * math.log10(1.0 / mse), 2) if mse > 0 else float("inf")
+
+
+def _summary(first: float, blocks: Sequence[tuple[float, int]]) -> dict[str, Any]:
+    """Timings: the first image (kernel compilation) alone, then blocks of ``(seconds, images)``."""
+    seconds = sum(t for t, _ in blocks)
+    images = sum(n for _, n in blocks)
+    steady = seconds / images if images else first
+    return {
+        "first_image_s": round(first, 4),
+        "s_per_image": round(steady, 4),
+        "blocks_s_per_image": [round(t / n, 4) for t, n in blocks if n],
+        "images_per_s": round(1.0 / steady, 3),
+    }
+
+
+class _Recipe:
+    """One recipe timed like a farm worker: images rendered back to back, each PNG
+    written on a background thread while the next image renders (as ``vaserender
+    render`` and the farm's workers do), a block's time running until its last file
+    is on disk."""
+
+    def __init__(self, name: str, render: Callable[[int], Any], out_dir: Path,
+                 references: dict[int, Reference]):
+        self.name, self._render, self._out, self._refs = name, render, out_dir, references
+        self.first = 0.0
+        self.blocks: list[tuple[float, int]] = []
+        self.mse: dict[int, float] = {}
+
+    def warm_up(self, index: int) -> None:
+        t = time.perf_counter()
+        self._write(index, self._render(index))
+        self.first = time.perf_counter() - t
+
+    def block(self, indices: Sequence[int]) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        t = time.perf_counter()
+        with ThreadPoolExecutor(max_workers=1) as writer:
+            pending = [writer.submit(self._write, i, self._render(i)) for i in indices]
+            for f in pending:
+                f.result()
+        self.blocks.append((time.perf_counter() - t, len(indices)))
+
+    def _write(self, index: int, image: Any) -> None:
+        write_png(self._out / f"{self.name}_{index}.png", image)
+        if index in self._refs and index not in self.mse:
+            self.mse[index] = _mse(image.rgba, self._refs[index])
+
+    def report(self, settings: dict[str, Any]) -> dict[str, Any]:
+        """Timings, and PSNR against the references: as measured, and with the reference's
+        own noise taken out (``MSE - noise_mse``: what the PSNR against a noise-free
+        image would be; inf when the image is indistinguishable from the reference)."""
+        done = sorted(self.mse)
+        scores = [_db(self.mse[i]) for i in done]
+        corrected = [_db(self.mse[i] - self._refs[i].noise_mse) for i in done]
+        out = {"settings": settings, **_summary(self.first, self.blocks), "psnr_db": scores,
+               "psnr_mean_db": _db(statistics.fmean(self.mse[i] for i in done)) if done else None,
+               "psnr_noise_free_db": corrected,
+               "psnr_noise_free_mean_db": _db(statistics.fmean(self.mse[i] - self._refs[i].noise_mse for i in done))
+               if done else None}
+        return out
+
+
+NAIVE_SETTINGS = {"recipe": "mi.load_dict per image", "sampler": "independent", "spp": 64, "max_depth": 6}
+
+
+def _naive_render(studio: Studio, genotypes: Genotypes, quality: Quality, size: int) -> Callable[[int], Any]:
+    from vaserender.render.mitsuba import RenderedImage, render_naive, vase_mesh
+
+    def render(i: int) -> Any:
+        arrays = vase_mesh(genotypes, i, segments=quality.segments, subdivisions=quality.subdivisions)
+        rgba = render_naive(studio, arrays, size=size, spp=NAIVE_SETTINGS["spp"],
+                            max_depth=NAIVE_SETTINGS["max_depth"], seed=i)
+        return RenderedImage(rgba, metadata={"recipe": "naive"})
+
+    return render
+
+
+def time_preset(
+    studio: Studio, quality: Quality, genotypes: Genotypes, *, size: int, threads: int | None,
+    out_dir: Path, references: dict[int, Reference], seed: int = 0,
+) -> dict[str, Any]:
+    """Seconds per image (mesh to PNG on disk) and PSNR of a long-lived renderer."""
+    from vaserender.render.mitsuba import Renderer
+
+    t0 = time.perf_counter()
+    renderer = Renderer(studio, quality, size=size, threads=threads)
+    setup = time.perf_counter() - t0
+    with renderer:
+        recipe = _Recipe(quality.name, lambda i: renderer.render(genotypes, i, seed=seed + i), out_dir, references)
+        recipe.warm_up(0)
+        recipe.block(range(1, len(genotypes)))
+        return {"setup_s": round(setup, 3), **recipe.report(renderer.settings())}
+
+
+def side_by_side(
+    studio: Studio, qualities: Sequence[Quality], genotypes: Genotypes, *, size: int, threads: int | None,
+    out_dir: Path, references: dict[int, Reference], naive: bool = True,
+) -> dict[str, Any]:
+    """Naive recipe and presets side by side in one run, each in blocks of vases.
+
+    Every recipe first renders vase 0 alone (its kernels compile: ``first_image_s``),
+    then vases 1.. in two rounds of blocks. Returns ``{"naive": {...}, "<preset>": {...}}``.
+    """
+    from vaserender.render.mitsuba import Renderer, check_backend
+
+    check_backend(threads)
+    renderers = {q.name: Renderer(studio, q, size=size, threads=threads) for q in qualities}
+    recipes = {}
+    if naive:  # on the standard preset's mesh
+        recipes["naive"] = _Recipe("naive", _naive_render(studio, genotypes, load_quality("standard"), size),
+                                   out_dir, references)
+    for name, r in renderers.items():
+        recipes[name] = _Recipe(name, lambda i, r=r: r.render(genotypes, i, seed=i), out_dir, references)
+    try:
+        for recipe in recipes.values():
+            recipe.warm_up(0)
+        # Each recipe renders its vases in a block, as a farm worker does; two rounds in
+        # opposite order (odd vases, then even ones) share slow drifts in the machine's
+        # load. Interleaving recipes vase by vase made every long-lived renderer pay for
+        # the memory the others had just used, which no worker ever does.
+        names = list(recipes)
+        for round_ in range(2):
+            for name in names if round_ == 0 else names[::-1]:
+                recipes[name].block(range(1 + round_, len(genotypes), 2))
+        return {name: recipe.report(dict(NAIVE_SETTINGS) if name == "naive" else renderers[name].settings())
+                for name, recipe in recipes.items()}
+    finally:
+        for r in renderers.values():
+            r.close()
+
+
+def memory_growth(
+    studio: Studio, quality: Quality, genotypes: Genotypes, *, size: int, threads: int | None,
+    checkpoints: Sequence[int] = (50, 500),
+) -> dict[str, Any]:
+    """Resident memory after each checkpoint of consecutive renders (vases cycled)."""
+    from vaserender.render.mitsuba import Renderer
+
+    out: dict[str, Any] = {"size": size, "quality": quality.name}
+    with Renderer(studio, quality, size=size, threads=threads) as r:
+        done = 0
+        for target in sorted(checkpoints):
+            while done < target:
+                r.render(genotypes, done % len(genotypes), orientation=("upright", "inverted")[done % 2], seed=done)
+                done += 1
+            out[f"rss_mb_after_{target}"] = round(rss_bytes() / 2**20, 1)
+    lo, hi = min(checkpoints), max(checkpoints)
+    out["growth_percent"] = round(100.0 * (out[f"rss_mb_after_{hi}"] / out[f"rss_mb_after_{lo}"] - 1.0), 2)
+    return out
+
+
+def run(
+    *, size: int = 512, studio: str = "catalogue", vases: int = 20, seed: int = 0,
+    references: int = 3, reference_spp: int = 4096, presets: Sequence[str] = ("draft", "standard", "fine", "final"),
+    naive: bool = True, memory: Sequence[int] = (50, 500), memory_size: int | None = None,
+    candidates: bool = False, threads: int | None = 2, cache_dir: Path | None = None,
+    blender: str | None = None, blender_size: int = 256, blender_vases: int = 3,
+    blender_reference_spp: int = 1024, progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the benchmark and return its JSON-ready report.
+
+    ``blender``: an interpreter with Blender's ``bpy``; adds Cycles, timed and scored on
+    ``blender_vases`` vases at ``blender_size``, next to our presets on the same vases
+    (:mod:`vaserender.bench.cycles`).
+    """
+    from vaserender.render.mitsuba import check_backend
+
+    say = progress or (lambda msg: None)
+    versions = check_backend(threads)
+    the_studio = load_studio(studio)
+    genotypes = sample(np.random.default_rng(seed), vases)
+    report: dict[str, Any] = {
+        "studio": studio, "size": size, "vases": vases, "seed": seed, "threads": threads,
+        "reference": {"spp": reference_spp, "sampler": "independent", "max_depth": 6, "vases": references},
+        "software": versions, "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+    }
+    refs: dict[int, Reference] = {}
+    for i in range(min(references, vases)):
+        say(f"reference {i + 1}/{references} ({reference_spp} spp)")
+        t = time.perf_counter()
+        refs[i] = reference_image(the_studio, genotypes, i, size=size, spp=reference_spp, threads=threads,
+                                  cache_dir=cache_dir)
+        report["reference"].setdefault("seconds", []).append(round(time.perf_counter() - t, 1))
+        # The PSNR a noise-free image would score against this reference: the ceiling
+        # of every measured PSNR below.
+        report["reference"].setdefault("noise_psnr_db", []).append(_db(refs[i].noise_mse))
+    with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
+        out_dir = Path(tmp)
+        say(f"naive recipe and presets {', '.join(presets)}, side by side in blocks")
+        timed = side_by_side(the_studio, [load_quality(name) for name in presets], genotypes, size=size,
+                             threads=threads, out_dir=out_dir, references=refs, naive=naive)
+        if naive:
+            report["naive"] = timed.pop("naive")
+        report["presets"] = timed
+        if candidates and refs:
+            base = load_quality("standard")
+            few = genotypes[: max(len(refs), 2)]
+            report["candidates"] = {}
+            for label, overrides in CANDIDATES:
+                say(f"candidate {label}")
+                q = dataclasses.replace(base, name="candidate", **overrides)
+                report["candidates"][label] = time_preset(the_studio, q, few, size=size, threads=threads,
+                                                          out_dir=out_dir, references=refs)
+    if naive:
+        for preset in report["presets"].values():
+            preset["speedup_vs_naive"] = round(report["naive"]["s_per_image"] / preset["s_per_image"], 2)
+            if preset["psnr_mean_db"] is not None:
+                preset["psnr_gain_vs_naive_db"] = round(preset["psnr_mean_db"] - report["naive"]["psnr_mean_db"], 2)
+    if naive and "standard" in report["presets"]:
+        std = report["presets"]["standard"]
+        report["speedup_standard_vs_naive"] = std["speedup_vs_naive"]
+        gain = std.get("psnr_gain_vs_naive_db")
+        report["targets"] = {
+            "at": "512 px, 2 cores", "measured_at": f"{size} px, {threads} threads",
+            "standard_s_per_image_at_most": 0.5, "speedup_at_least": 6.0,
+            "met": bool(size == 512 and std["s_per_image"] <= 0.5 and std["speedup_vs_naive"] >= 6.0
+                        and (gain is None or gain >= 0.0)),
+        }
+    if blender:
+        report["blender"] = _blender_side_by_side(
+            blender, the_studio, genotypes[:blender_vases], presets, size=blender_size, threads=threads or 2,
+            reference_spp=blender_reference_spp, cache_dir=cache_dir, say=say)
+    if memory:
+        say(f"memory: {max(memory)} consecutive renders")
+        report["memory"] = memory_growth(the_studio, load_quality("standard"), genotypes,
+                                         size=memory_size or size, threads=threads, checkpoints=memory)
+    return report
+
+
+def _blender_side_by_side(
+    python: str, studio: Studio, genotypes: Genotypes, presets: Sequence[str], *, size: int, threads: int,
+    reference_spp: int, cache_dir: Path | None, say: Callable[[str], None],
+) -> dict[str, Any]:
+    """Cycles against our presets on the same vases, size and threads, each against its own reference."""
+    from vaserender.bench import cycles as benchmark_blender
+
+    standard = load_quality("standard")
+    say(f"Cycles: {len(genotypes)} vases at {size} px, reference {reference_spp} spp")
+    cycles = benchmark_blender.compare(python, studio, genotypes, standard, size=size, threads=threads,
+                                       reference_spp=reference_spp)
+    refs = {}
+    for i in range(len(genotypes)):
+        say(f"vaserender reference {i + 1}/{len(genotypes)} at {size} px")
+        refs[i] = reference_image(studio, genotypes, i, size=size, spp=4096, threads=threads, cache_dir=cache_dir)
+    ours = {}
+    with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
+        for name in presets:
+            ours[name] = time_preset(studio, load_quality(name), genotypes, size=size, threads=threads,
+                                     out_dir=Path(tmp), references=refs)
+    return {"cycles": cycles, "vaserender": ours, "reference_spp": 4096,
+            "lead": benchmark_blender.lead(ours, cycles["runs"])}
+
+
+__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "Reference", "check_reference_spp", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]

@@ -1,0 +1,236 @@
+"""Core commands: sample, measure, evolve, calibrate."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from vaserender.cli.common import UsageError, clean_errors
+
+OUTPUT = click.Path(dir_okay=False, writable=True, path_type=Path)
+
+
+def _check_output(path: Path) -> None:
+    if path.exists() and path.is_dir():
+        raise UsageError(f"{path}: is a folder; give a file name")
+    if path.suffix not in (".jsonl", ".json", ".parquet", ".ndjson"):
+        raise UsageError(f"{path}: output must end in .jsonl or .parquet")
+
+
+@click.command()
+@click.option("-n", "--count", "count", type=click.IntRange(1, 10_000_000), required=True, help="Number of genotypes.")
+@click.option("--seed", type=click.IntRange(0), required=True, help="Random seed (recorded in the output).")
+@click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL file, or Parquet if it ends in .parquet.")
+@click.option("--spanning", is_flag=True, help="Pick vases that spread over the standardised measures (from 200 x N random ones).")
+@clean_errors
+def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
+    """Sample random vase genotypes (SPEC §1).
+
+    With --spanning, the N vases are chosen from a larger random pool, among those
+    within the radius limit, to span the measures of the final table (as a survey's
+    fixed control set should).
+
+    \b
+    Example:
+      vaserender sample -n 1000 --seed 1 -o outputs/random.jsonl
+      vaserender sample -n 10 --seed 8 --spanning -o scenes/control.jsonl
+    """
+    import numpy as np
+
+    from vaserender.core import genotype
+    from vaserender import io
+
+    _check_output(output)
+    g = genotype.sample(np.random.default_rng(seed), count * (200 if spanning else 1))
+    source = "random"
+    if spanning:
+        from vaserender.core.evaluate import spanning_indices
+        from vaserender.core.measures import measures
+        from vaserender.core.scores import FINAL
+
+        from vaserender.core.profile import profiles
+        from vaserender.core.scores import MAX_RADIUS
+
+        g = g[profiles(g).max_radius <= MAX_RADIUS]  # viable designs only (SPEC §6 constraint)
+        if len(g) < count:
+            raise UsageError(f"only {len(g)} of the pool are within the radius limit; ask for fewer")
+        std = io.load_standardisation().apply(measures(g))
+        names = [k for k in FINAL.values if k in std]
+        g = g[np.sort(spanning_indices(np.stack([std[k] for k in names], axis=1), count))]
+        source = "control"
+    records = [{**rec, "source": source, "seed": seed, "index": i} for i, rec in enumerate(g.records())]
+    io.write_records(output, records)
+    click.echo(f"wrote {len(g)} genotypes to {output}")
+
+
+@click.command()
+@click.argument("genotype_file", type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL or Parquet file of measures and scores.")
+@click.option("--weights", "weights_spec", default="final", show_default=True, help="Preset (first, final) or a JSON weights file.")
+@click.option("--standardisation", type=click.Path(path_type=Path), default=None, help="Custom standardisation table (JSON); default: the shipped one.")
+@clean_errors
+def measure(genotype_file: Path, output: Path, weights_spec: str, standardisation: Path | None) -> None:
+    """Measure vases: raw and standardised measures, style and orientation scores.
+
+    \b
+    Example:
+      vaserender measure outputs/random.jsonl -o outputs/measures.jsonl --weights final
+    """
+    from vaserender import io
+    from vaserender.core.evaluate import assess
+
+    _check_output(output)
+    weights = io.load_weights(weights_spec)
+    table = io.load_standardisation(standardisation)
+    ids, genotypes = io.read_genotypes(genotype_file)
+    result = assess(genotypes, weights=weights, standardisation=table)
+    rows = result.records(ids)
+    for row, gen in zip(rows, genotypes.records()):
+        row["x"], row["breaks"] = gen["x"], gen["breaks"]
+        row["weights"] = weights.name
+    io.write_records(output, rows)
+    click.echo(f"measured {len(rows)} vases into {output}")
+
+
+@click.command()
+@click.option("--method", type=click.Choice(["first", "final", "birkhoff", "map-elites"]), default="final", show_default=True,
+              help="The GA of SPEC §6 (first, final, birkhoff) or a MAP-Elites archive (map-elites).")
+@click.option("--weights", "weights_spec", default=None, help="Preset (first, final) or a JSON weights file; default: the method's table.")
+@click.option("--population", type=click.IntRange(2, 100_000), default=20, show_default=True)
+@click.option("--children-per-parent", type=click.IntRange(1, 1000), default=3, show_default=True)
+@click.option("--generations", type=click.IntRange(0, 1_000_000), default=100, show_default=True)
+@click.option("--seed", type=click.IntRange(0), required=True, help="Random seed; the whole run follows from it.")
+@click.option("--gene-mutation", type=click.FloatRange(0, 1), default=0.2, show_default=True)
+@click.option("--break-toggle", type=click.FloatRange(0, 1), default=0.05, show_default=True)
+@click.option("--break-move", type=click.FloatRange(0, 1), default=0.2, show_default=True)
+@click.option("--flip", type=click.FloatRange(0, 1), default=0.2, show_default=True)
+@click.option("--orientation-flip", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Final method: chance to flip a child whose orientation score is negative.")
+@click.option("--similarity-threshold", type=click.FloatRange(0), default=10.0, show_default=True)
+@click.option("--penalty", type=click.Choice(["scaled", "linear"]), default=None, help="Similarity penalty rule; default: the method's.")
+@click.option("--few-points-base", type=float, default=None, help="Final method: base weight of few_points (default: the table's, 0.1).")
+@click.option("--few-points-spread", type=click.FloatRange(0), default=1 / 12, show_default=True, help="Final method: std of the random part of the few_points weight.")
+@click.option("--initial", type=click.Path(path_type=Path), default=None, help="Start from these genotypes instead of a random population.")
+@click.option("--standardisation", type=click.Path(path_type=Path), default=None)
+@click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL/Parquet of the final population (map-elites: the archive); a .run.json record is written beside it.")
+@click.option("--descriptors", default=None, help="map-elites: comma-separated behaviour descriptors [default: bulge,taper].")
+@click.option("--cells", default=None, help="map-elites: cells per descriptor, comma-separated [default: each descriptor's own].")
+@click.option("--emitter", type=click.Choice(["iso_line", "gaussian", "cma_me"]), default=None, help="map-elites: the pyribs emitter [default: iso_line].")
+@click.option("--emitters", type=click.IntRange(1, 1000), default=None, help="map-elites: number of emitters [default: 4].")
+@click.option("--batch-size", type=click.IntRange(1, 100_000), default=None, help="map-elites: vases per emitter per iteration [default: 25].")
+@click.option("--iterations", type=click.IntRange(1, 1_000_000), default=None, help="map-elites: iterations [default: 60, i.e. 6000 evaluations].")
+@click.option("--sigma", type=click.FloatRange(0, min_open=True), default=None, help="map-elites: mutation step of the emitters [default: 0.1].")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, help="map-elites: also draw the archive heat map (PNG).")
+@clean_errors
+def evolve(method, weights_spec, seed, initial, standardisation, output, descriptors, cells, emitter, emitters,
+           batch_size, iterations, sigma, plot, **options) -> None:
+    """Evolve vases with the genetic algorithm of SPEC §6, or fill a MAP-Elites archive.
+
+    Writes the final population best first, and beside it a run record (seed,
+    method, weights, parameters, software versions, per-generation fitness).
+    With --method map-elites it writes every elite of the archive (genotype,
+    descriptors, cell, fitness, measures) best first; pick a set from it with
+    `vaserender select`.
+
+    \b
+    Example:
+      vaserender evolve --method final --weights final --generations 100 --seed 7 -o outputs/evolved.jsonl
+      vaserender evolve --method map-elites --seed 7 -o outputs/archive.jsonl --plot outputs/archive.png
+    """
+    import numpy as np
+
+    from vaserender import io
+    from vaserender.core.evaluate import assess
+    from vaserender.search.ga import EvolutionParams, evolve as run
+
+    _check_output(output)
+    qd_options = {"descriptors": descriptors, "cells": cells, "emitter": emitter, "emitters": emitters,
+                  "batch_size": batch_size, "iterations": iterations, "sigma": sigma, "plot": plot}
+    if method == "map-elites":
+        from vaserender.cli.select import evolve_map_elites
+
+        return evolve_map_elites(weights_spec=weights_spec, seed=seed, initial=initial, standardisation=standardisation,
+                                 output=output, options=options, **qd_options)
+    given = [name for name, value in qd_options.items() if value is not None]
+    if given:
+        raise UsageError(f"--{given[0].replace('_', '-')} applies only to --method map-elites")
+    weights = io.load_weights(weights_spec or ("first" if method == "first" else "final"))
+    table = io.load_standardisation(standardisation)
+    initial_ids, initial_genotypes = io.read_genotypes(initial) if initial else (None, None)
+    try:
+        params = EvolutionParams(method=method, **options)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    start = time.perf_counter()
+    try:
+        result = run(np.random.default_rng(seed), params=params, weights=weights, standardisation=table, initial=initial_genotypes)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    seconds = time.perf_counter() - start
+    scores = assess(result.population, weights=result.weights, standardisation=table)
+    rows = scores.records(result.population.ids())
+    for rank, (row, gen) in enumerate(zip(rows, result.population.records())):
+        row.update({"x": gen["x"], "breaks": gen["breaks"], "rank": rank, "fitness": float(result.fitness[rank]),
+                    "source": "birkhoff" if method == "birkhoff" else "evolved", "method": method, "seed": seed})
+    record = {
+        "command": "evolve",
+        "seed": seed,
+        "method": method,
+        "weights": result.weights.to_dict(),
+        "weights_source": weights.name,
+        "parameters": result.params.to_dict(),
+        "initial": str(initial) if initial else None,
+        "standardisation": str(standardisation) if standardisation else "shipped:" + io.STANDARDISATION_FILE.name,
+        "software": io.software_versions(),
+        "evaluations": result.evaluations,
+        "seconds": round(seconds, 4),
+        "history": {"best": result.best.tolist(), "mean": result.mean.tolist()},
+        "output": output.name,
+    }
+    record_path = run_record_path(output)
+    with io.atomic_path(record_path) as tmp_record:
+        io.write_json(tmp_record, record)
+        io.write_records(output, rows)
+    click.echo(f"evolved {len(rows)} vases ({method}, {params.generations} generations, {seconds:.2f} s): "
+               f"best fitness {result.fitness[0]:.4f}; wrote {output} and {record_path}")
+
+
+def run_record_path(output: Path) -> Path:
+    """``outputs/evolved.jsonl`` -> ``outputs/evolved.run.json``."""
+    return output.with_name(output.name.rsplit(".", 1)[0] + ".run.json")
+
+
+@click.command()
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Where to write the table (JSON).")
+@click.option("-n", "--count", type=click.IntRange(1000), default=100_000, show_default=True, help="Random genotypes (each measured in both orientations).")
+@click.option("--seed", type=click.IntRange(0), default=2012, show_default=True)
+@clean_errors
+def calibrate(output: Path, count: int, seed: int) -> None:
+    """Recompute the standardisation table (mean and std of every measure).
+
+    The shipped table is the default output of this command; regenerate it with:
+
+    \b
+      vaserender calibrate -o vaserender/data/standardisation-v1.json
+    """
+    import numpy as np
+
+    from vaserender.core import genotype
+    from vaserender import io
+    from vaserender.core.measures import measures
+    from vaserender.core.scores import fit_standardisation
+
+    g = genotype.sample(np.random.default_rng(seed), count)
+    both = genotype.Genotypes.concatenate([g, g.flip()])
+    raw = measures(both)
+    info = {
+        "version": 1,
+        "description": "mean and std of each measure over random genotypes, both orientations",
+        "genotypes": count,
+        "orientations": "both",
+        "seed": seed,
+        "software": io.software_versions(),
+    }
+    io.write_json(output, fit_standardisation(raw, info).to_dict())
+    click.echo(f"wrote the standardisation of {2 * count} vases to {output}")

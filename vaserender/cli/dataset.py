@@ -1,0 +1,110 @@
+"""``vaserender dataset build|verify``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from vaserender.cli.common import UsageError, clean_errors
+
+
+@click.group()
+def dataset() -> None:
+    """Build datasets of rendered vases, and verify them.
+
+    \b
+    Example:
+      vaserender dataset build --random 100 --evolved 40 --control scenes/control.jsonl \\
+          --studio catalogue --quality draft --size 256 --seed 1 -o outputs/ds
+      vaserender dataset verify outputs/ds
+    """
+
+
+@dataset.command()
+@click.argument("config", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True, help="Dataset folder (created, or resumed).")
+@click.option("--random", "n_random", type=click.IntRange(1), help="Random vases.")
+@click.option("--evolved", "n_evolved", type=click.IntRange(1), help="Vases from final-method evolution runs.")
+@click.option("--birkhoff", "n_birkhoff", type=click.IntRange(1), help="Vases from Birkhoff-only evolution runs.")
+@click.option("--map-elites", "n_map_elites", type=click.IntRange(1), help="Diverse vases from a MAP-Elites archive.")
+@click.option("--control", type=click.Path(dir_okay=False, path_type=Path), help="A fixed control set (e.g. scenes/control.jsonl).")
+@click.option("--genotypes", type=click.Path(dir_okay=False, path_type=Path), help="A genotype file of your own.")
+@click.option("--studio", help="Studio name or .toml file (default catalogue).")
+@click.option("--quality", help="draft, standard, fine or final (default standard).")
+@click.option("--size", type=int, help="Image side in pixels (default 512).")
+@click.option("--seed", type=click.IntRange(0), help="Job seed (default 0).")
+@click.option("--weights", "weights_spec", help="Weights for the scores in the tables (default final).")
+@click.option("--exr/--no-exr", default=None, help="Also write linear EXR files with AOVs.")
+@click.option("--webdataset/--no-webdataset", default=None, help="Also write WebDataset tar shards.")
+@click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True, help="Embedded worker processes (cores are shared between them).")
+@click.option("--scheduler", help="Run on a Dask cluster, e.g. tcp://10.0.0.5:8786.")
+@click.option("--retries", type=click.IntRange(0, 20), default=2, show_default=True, help="Retries of a failing item.")
+@click.option("--recycle-after", type=click.IntRange(0), default=0, show_default=True, help="Rebuild a worker's renderer after this many items (0: never).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@clean_errors
+def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control, genotypes, studio, quality, size,
+          seed, weights_spec, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
+    """Build a dataset from CONFIG.toml and/or flags; run it again to resume.
+
+    Items are vases, each rendered upright and inverted. A folder that holds a
+    different job is refused; an interrupted build resumes where it stopped.
+    Exit code 3 means the dataset was built but some items failed (failed.jsonl).
+    """
+    from vaserender.data.build import Interrupted, build as run_build, load_spec
+
+    sources = []
+    for kind, count in (("random", n_random), ("evolved", n_evolved), ("birkhoff", n_birkhoff), ("map-elites", n_map_elites)):
+        if count:
+            sources.append({"kind": kind, "count": count})
+    for kind, path in (("control", control), ("file", genotypes)):
+        if path:
+            sources.append({"kind": kind, "path": str(path)})
+    overrides = {k: v for k, v in (("studio", studio), ("quality", quality), ("size", size), ("seed", seed),
+                                   ("weights", weights_spec), ("exr", exr), ("webdataset", webdataset)) if v is not None}
+    if sources:
+        overrides["sources"] = sources
+    if config is None and not sources:
+        raise UsageError("give a CONFIG.toml or at least one source (--random, --evolved, --birkhoff, --map-elites, --control, --genotypes)")
+    spec = load_spec(config, overrides, base=Path.cwd())
+    try:
+        report = run_build(spec, output, base=Path.cwd(), workers=workers, scheduler=scheduler, retries=retries,
+                           recycle_after=recycle_after, progress=not quiet)
+    except Interrupted as err:
+        click.echo(f"vaserender: {err}", err=True)
+        raise SystemExit(130)
+    rate = 2 * report.rendered / report.wall_seconds if report.wall_seconds else 0.0
+    click.echo(f"dataset {spec.hash} in {output}: {report.counts['vases']} vases, {report.counts['images']} images "
+               f"({report.rendered} rendered, {report.reused} already done, {len(report.failed)} failed; "
+               f"{report.wall_seconds:.1f} s, {rate:.2f} images/s)")
+    if report.failed:
+        click.echo(f"{len(report.failed)} items failed; see {output / 'failed.jsonl'}", err=True)
+        raise SystemExit(3)
+
+
+@dataset.command()
+@click.argument("folder", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def verify(folder: Path, as_json: bool) -> None:
+    """Check every file against the checksum manifest, and the counts and schema.
+
+    \b
+    Example:
+      vaserender dataset verify outputs/ds
+    """
+    from vaserender.data.dataset import verify as check
+
+    if not folder.is_dir():
+        raise UsageError(f"{folder}: no such folder")
+    problems = check(folder)
+    if as_json:
+        click.echo(json.dumps({"folder": str(folder), "ok": not problems, "problems": problems}, indent=2))
+    elif problems:
+        click.echo(f"{folder}: {len(problems)} problems", err=True)
+        for p in problems:
+            click.echo(f"  {p}", err=True)
+    else:
+        click.echo(f"{folder}: OK")
+    if problems:
+        raise SystemExit(1)

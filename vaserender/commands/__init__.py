@@ -1,1 +1,0 @@
-"""Click commands of the ``vaserender`` CLI, one module per command family."""

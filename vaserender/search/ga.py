@@ -1,0 +1,243 @@
+"""The evolutionary search of SPEC §6: the first and final methods and Birkhoff-only.
+
+One run is a pure function of its parameters and a ``numpy.random.Generator``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from vaserender.core.genotype import BREAK_LOW, BREAK_SPAN, N_GENES, Genotypes, random_break_values, sample
+from vaserender.core.measures import measures
+from vaserender.core.profile import profiles
+from vaserender.core.scores import Standardisation, Weights, constrained, orientation_score, style_score
+
+METHODS = ("first", "final", "birkhoff")
+
+
+def check_probabilities(params: object, names: tuple[str, ...]) -> None:
+    """Raise ``ValueError`` naming the first attribute of ``params`` outside [0, 1]."""
+    for name in names:
+        p = getattr(params, name)
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} is a probability, got {p}")
+
+
+@dataclass(frozen=True)
+class EvolutionParams:
+    """Parameters of one run, with the published defaults.
+
+    ``penalty`` is how a candidate similar to an already chosen one is demoted:
+    ``"scaled"`` subtracts ``(threshold - D) / threshold`` (the final method),
+    ``"linear"`` subtracts ``threshold - D`` (the first method). ``None`` picks the
+    method's own rule. ``few_points_base`` ``None`` takes the weight table's value.
+    """
+
+    method: str = "final"
+    population: int = 20
+    children_per_parent: int = 3
+    generations: int = 100
+    gene_mutation: float = 0.2
+    break_toggle: float = 0.05
+    break_move: float = 0.2
+    flip: float = 0.2
+    orientation_flip: float = 0.5
+    similarity_threshold: float = 10.0
+    penalty: str | None = None
+    few_points_base: float | None = None
+    few_points_spread: float = 1 / 12
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        if self.population < 2:
+            raise ValueError(f"population must be at least 2, got {self.population}")
+        if self.children_per_parent < 1 or self.generations < 0:
+            raise ValueError("children_per_parent must be >= 1 and generations >= 0")
+        check_probabilities(self, ("gene_mutation", "break_toggle", "break_move", "flip", "orientation_flip"))
+        if not self.similarity_threshold >= 0:
+            raise ValueError(f"similarity_threshold must be >= 0, got {self.similarity_threshold}")
+        if self.penalty not in (None, "scaled", "linear"):
+            raise ValueError(f"penalty must be 'scaled' or 'linear', got {self.penalty!r}")
+        if not self.few_points_spread >= 0:
+            raise ValueError(f"few_points_spread must be >= 0, got {self.few_points_spread}")
+
+    @property
+    def evaluations(self) -> int:
+        """Vases one run scores: the initial population, then its children every generation."""
+        return self.population * (1 + self.generations * self.children_per_parent)
+
+    @property
+    def penalty_rule(self) -> str:
+        return self.penalty or ("linear" if self.method == "first" else "scaled")
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "penalty": self.penalty_rule}
+
+
+@dataclass(frozen=True, eq=False)
+class EvolutionResult:
+    """The final population (best first) and the run's history.
+
+    Attributes:
+        population: the last generation, sorted by fitness, best first.
+        fitness: ``(population,)`` fitness of each, same order.
+        best, mean: ``(generations + 1,)`` best and mean fitness per generation (0 = initial).
+        weights: the weights actually used (with the drawn ``few_points`` weight).
+    """
+
+    population: Genotypes
+    fitness: np.ndarray
+    best: np.ndarray
+    mean: np.ndarray
+    weights: Weights
+    params: EvolutionParams
+    evaluations: int = field(default=0)
+
+
+def run_weights(weights: Weights, params: EvolutionParams, rng: np.random.Generator) -> Weights:
+    """The weights of one run: for the final method, ``few_points`` is base + spread·N(0,1)."""
+    if params.method != "final":
+        return weights
+    base = weights.get("few_points") if params.few_points_base is None else params.few_points_base
+    return weights.replace(few_points=float(base + params.few_points_spread * rng.standard_normal()))
+
+
+def fitness_function(
+    params: EvolutionParams, weights: Weights, standardisation: Standardisation
+) -> Callable[[Genotypes], tuple[np.ndarray, np.ndarray]]:
+    """``f(genotypes) -> (fitness, orientation score)``, both ``(n,)``."""
+
+    def evaluate(g: Genotypes) -> tuple[np.ndarray, np.ndarray]:
+        raw = measures(g)
+        max_radius = profiles(g).max_radius
+        if params.method == "birkhoff":
+            return constrained(raw["birkhoff_modified"], max_radius), np.zeros(len(g))
+        std = standardisation.apply(raw)
+        style = style_score(std, weights)
+        orient = orientation_score(std, weights)
+        total = style + orient if params.method == "first" else style
+        return constrained(total, max_radius), orient
+
+    return evaluate
+
+
+def crossover(
+    rng: np.random.Generator, first: Genotypes, second: Genotypes
+) -> Genotypes:
+    """Splice: gene ``g`` (1..5) comes from ``first`` where ``u·g > 1.5``, else ``second``.
+
+    Each break follows the gene of its control point (genes 2, 3, 4).
+    """
+    u = rng.random(len(first))
+    from_first = u[:, None] * np.arange(1, N_GENES + 1) > 1.5
+    x = np.where(from_first, first.x, second.x)
+    breaks = np.where(from_first[:, 1:4], first.breaks, second.breaks)
+    return Genotypes(x, breaks)
+
+
+def mutate(rng: np.random.Generator, g: Genotypes, params: EvolutionParams) -> Genotypes:
+    """Gaussian gene mutation, breaks toggled or moved (wrapping inside their range)."""
+    n = len(g)
+    x = g.x + rng.standard_normal((n, N_GENES)) * (rng.random((n, N_GENES)) < params.gene_mutation)
+    breaks = g.breaks.copy()
+    toggle = rng.random((n, 3)) < params.break_toggle
+    fresh = random_break_values(rng, (n, 3))
+    move = (rng.random((n, 3)) < params.break_move) & (breaks != 0) & ~toggle
+    step = np.round(rng.standard_normal((n, 3))).astype(np.int64)
+    moved = BREAK_LOW + (breaks - BREAK_LOW + step) % (BREAK_SPAN + 1)
+    breaks = np.where(move, moved, breaks)
+    breaks = np.where(toggle, np.where(breaks == 0, fresh, 0), breaks)
+    return Genotypes(x, breaks)
+
+
+def flip_some(g: Genotypes, which: np.ndarray) -> Genotypes:
+    """Flip the genotypes where ``which`` (``(n,)`` bool) is True."""
+    flipped = g.flip()
+    return Genotypes(
+        np.where(which[:, None], flipped.x, g.x), np.where(which[:, None], flipped.breaks, g.breaks)
+    )
+
+
+def select(
+    fitness: np.ndarray, radii: np.ndarray, *, count: int, threshold: float, rule: str
+) -> np.ndarray:
+    """Greedy elitist selection with a similarity penalty; returns ``count`` indices.
+
+    Args:
+        fitness: ``(k,)`` scores of the pool.
+        radii: ``(k, 50)`` embryology-normalised radii; ``D`` is their L1 distance.
+    """
+    score = fitness.astype(np.float64).copy()
+    open_ = np.ones(len(score), dtype=bool)
+    chosen = []
+    for _ in range(count):
+        i = int(np.argmax(np.where(open_, score, -np.inf)))
+        chosen.append(i)
+        open_[i] = False
+        d = np.abs(radii - radii[i]).sum(axis=1)
+        near = open_ & (d < threshold)
+        drop = (threshold - d) if rule == "linear" else (threshold - d) / max(threshold, 1e-300)
+        score = np.where(near, score - drop, score)
+    return np.array(chosen, dtype=np.int64)
+
+
+def evolve(
+    rng: np.random.Generator,
+    *,
+    params: EvolutionParams,
+    weights: Weights,
+    standardisation: Standardisation,
+    initial: Genotypes | None = None,
+) -> EvolutionResult:
+    """Run the GA for ``params.generations`` generations from ``initial`` (or a random population)."""
+    weights = run_weights(weights, params, rng)
+    evaluate = fitness_function(params, weights, standardisation)
+    pop = sample(rng, params.population) if initial is None else initial
+    if len(pop) != params.population:
+        raise ValueError(f"initial population has {len(pop)} vases, expected {params.population}")
+    fit, _ = evaluate(pop)
+    best, mean = [fit.max()], [fit.mean()]
+    evaluations = len(pop)
+    n_children = params.children_per_parent * params.population
+    for _ in range(params.generations):
+        first = rng.integers(params.population, size=n_children)
+        second = (first + rng.integers(1, params.population, size=n_children)) % params.population
+        children = crossover(rng, pop[first], pop[second])
+        children = mutate(rng, children, params)
+        children = flip_some(children, rng.random(n_children) < params.flip)
+        if params.method == "final":
+            # Both orientations in one batch: a child with O < 0 may be turned over.
+            both_fit, both_orient = evaluate(Genotypes.concatenate([children, children.flip()]))
+            child_fit, child_orient = both_fit[:n_children], both_orient[:n_children]
+            turn = (child_orient < 0) & (rng.random(n_children) < params.orientation_flip)
+            children = flip_some(children, turn)
+            child_fit = np.where(turn, both_fit[n_children:], child_fit)
+        else:
+            child_fit, _ = evaluate(children)
+        evaluations += n_children
+        pool = Genotypes.concatenate([children, pop])
+        pool_fit = np.concatenate([child_fit, fit])
+        keep = select(
+            pool_fit,
+            profiles(pool).radius,
+            count=params.population,
+            threshold=params.similarity_threshold,
+            rule=params.penalty_rule,
+        )
+        pop, fit = pool[keep], pool_fit[keep]
+        best.append(fit.max())
+        mean.append(fit.mean())
+    order = np.argsort(-fit, kind="stable")
+    return EvolutionResult(
+        population=pop[order],
+        fitness=fit[order],
+        best=np.array(best),
+        mean=np.array(mean),
+        weights=weights,
+        params=params,
+        evaluations=evaluations,
+    )

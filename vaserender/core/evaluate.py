@@ -1,15 +1,104 @@
-"""Everything known about a batch of vases under one weight table: measures and scores."""
+"""Everything known about a batch of vases under one weight table: profiles, measures, scores.
+
+One vase, two views, one record (SPEC §4): the measures are computed once, on the vase
+as stored; the inverted view has the same style values and the exact negatives of the
+orientation values. Every part of vaserender that scores or shows a vase both ways up
+goes through :func:`evaluate`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 
 from vaserender.core.genotype import Genotypes
-from vaserender.core.measures import measures
-from vaserender.core.profile import profiles
-from vaserender.core.scores import MAX_RADIUS, Standardisation, Weights, orientation_score, style_score
+from vaserender.core.measures import CHUNK, ORIENTATION_MEASURES, measures, profile_measures
+from vaserender.core.profile import Profiles, profiles
+from vaserender.core.scores import MAX_RADIUS, Standardisation, Weights, constrained, orientation_score, style_score
+
+ORIENTATIONS = ("upright", "inverted")
+#: Fitness of each evolution method (SPEC §6): style plus orientation, style alone, or Birkhoff alone.
+FITNESS = ("first", "final", "birkhoff")
+
+
+def inverted_raw(raw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The raw measures of the inverted view: style values kept, orientation values negated."""
+    return {k: (-np.asarray(v) if k in ORIENTATION_MEASURES else np.asarray(v)) for k, v in raw.items()}
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class View:
+    """One way up of ``n`` vases: measures (name -> ``(n,)``) and scores ``(n,)``."""
+
+    raw: Mapping[str, np.ndarray]
+    standardised: Mapping[str, np.ndarray]
+    style: np.ndarray
+    orientation: np.ndarray
+
+
+def _view(raw: Mapping[str, np.ndarray], weights: Weights, standardisation: Standardisation) -> View:
+    std = standardisation.apply(raw)
+    return View(raw=dict(raw), standardised=std, style=style_score(std, weights),
+                orientation=orientation_score(std, weights))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Evaluation:
+    """``n`` vases as stored: their profiles ``(n, 50)``, both views and widest radius ``(n,)``."""
+
+    profiles: Profiles
+    upright: View
+    inverted: View
+    max_radius: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.max_radius)
+
+    def view(self, orientation: str) -> View:
+        if orientation not in ORIENTATIONS:
+            raise ValueError(f"orientation must be one of {ORIENTATIONS}, got {orientation!r}")
+        return self.upright if orientation == "upright" else self.inverted
+
+    @property
+    def prefers_upright(self) -> np.ndarray:
+        """``(n,)`` bool: the vase as stored scores at least as well on orientation as inverted."""
+        return self.upright.orientation >= self.inverted.orientation
+
+    @property
+    def exceeds_max_radius(self) -> np.ndarray:
+        return self.max_radius > MAX_RADIUS
+
+    def fitness(self, method: str) -> np.ndarray:
+        """``(n,)`` fitness of the vase as stored under ``method`` (SPEC §6), −40 over the radius limit."""
+        if method == "first":
+            score = self.upright.style + self.upright.orientation
+        elif method == "final":
+            score = self.upright.style
+        elif method == "birkhoff":
+            score = np.asarray(self.upright.raw["birkhoff_modified"])
+        else:
+            raise ValueError(f"method must be one of {FITNESS}, got {method!r}")
+        return constrained(score, self.max_radius)
+
+
+def _rows(p: Profiles, rows: slice) -> Profiles:
+    return Profiles(radius=p.radius[rows], height=p.height[rows], corner=p.corner[rows],
+                    edge_degree=p.edge_degree[rows], subdivisions=p.subdivisions)
+
+
+def evaluate(genotypes: Genotypes, *, weights: Weights, standardisation: Standardisation) -> Evaluation:
+    """Profiles, measures (once) and scores of ``n`` genotypes, upright as stored and inverted."""
+    shapes = profiles(genotypes)
+    parts = [profile_measures(_rows(shapes, slice(i, i + CHUNK))) for i in range(0, max(len(shapes), 1), CHUNK)]
+    raw = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+    return Evaluation(
+        profiles=shapes,
+        upright=_view(raw, weights, standardisation),
+        inverted=_view(inverted_raw(raw), weights, standardisation),
+        max_radius=shapes.max_radius,
+    )
 
 
 @dataclass(frozen=True, eq=False)

@@ -6,10 +6,21 @@ Two designs:
   the web kit's ``balanced`` mode). Every item appears about equally often (counts
   differ by at most one where ``n_trials * 4`` allows) and partners vary: each slot
   takes, among the least-shown items, the one that has met the trial's items least.
-* :func:`adaptive_choose`: SPEC §8's protocol, batched over independent sessions.
-  **Our reading**: the fewest-tested item (the anchor) is always one of the 4; the
-  other 3 are drawn at random from the window ``[s - q, s + q]`` around its points
-  ``s``, with ``q`` the smallest integer that puts at least 4 items in the window.
+* :func:`adaptive_choose`: SPEC §8's protocol for one session. **Our reading**: the
+  fewest-tested item (the anchor) is always one of the 4; the other 3 are drawn at
+  random from the window ``[s - q, s + q]`` around its points ``s``, with ``q`` the
+  smallest integer that puts at least 4 items (the anchor included) in the window.
+
+The adaptive draw is the web survey's (``web/survey.js``), step for step, with the
+session's :class:`~vaserender.survey.prng.SessionRandom`:
+
+1. the anchor is ``fewest[below(len(fewest))]``, ``fewest`` the items with the fewest
+   tests in ascending index order;
+2. ``q = ceil(d_4)``, ``d_4`` the 4th smallest ``|points - s|`` (the anchor's 0 counts);
+3. the others are ``draw(window, 3)``, ``window`` the items other than the anchor with
+   ``|points - s| <= q``, in ascending index order.
+
+The trial is ``[anchor, *others]``; the page shuffles it into screen order.
 """
 
 from __future__ import annotations
@@ -17,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from vaserender.survey import TRIAL_SIZE
+from vaserender.survey.prng import SessionRandom
 
 
 def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, size: int = TRIAL_SIZE) -> np.ndarray:
@@ -44,25 +56,17 @@ def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, si
     return trials
 
 
-def adaptive_choose(*, points: np.ndarray, tests: np.ndarray, rng: np.random.Generator, size: int = TRIAL_SIZE) -> np.ndarray:
-    """The next trial of each session: ``points, tests (runs, n_items)`` -> ``(runs, size)`` indices.
-
-    The anchor (fewest tests, ties broken at random) comes first; the order is not
-    a screen order (shuffle before showing).
-    """
+def adaptive_choose(*, points: np.ndarray, tests: np.ndarray, random: SessionRandom, size: int = TRIAL_SIZE) -> np.ndarray:
+    """The next trial of one session: ``points, tests (n_items,)`` -> ``(size,)`` item indices, anchor first."""
     points = np.asarray(points, dtype=float)
     tests = np.asarray(tests, dtype=float)
-    if points.ndim != 2 or points.shape != tests.shape:
-        raise ValueError(f"points and tests must both be (runs, n_items), got {points.shape} and {tests.shape}")
-    runs, n = points.shape
-    if n < size:
-        raise ValueError(f"a trial of {size} needs at least {size} items, got {n}")
-    rows = np.arange(runs)
-    anchor = np.argmin(tests + 0.5 * rng.random((runs, n)), axis=1)
-    distance = np.abs(points - points[rows, anchor][:, None])
-    q = np.ceil(np.sort(distance, axis=1)[:, size - 1])  # smallest integer window holding `size` items
-    key = rng.random((runs, n))
-    key[distance > q[:, None]] = np.inf
-    key[rows, anchor] = np.inf
-    others = np.argpartition(key, size - 2, axis=1)[:, : size - 1]
-    return np.concatenate([anchor[:, None], others], axis=1)
+    if points.ndim != 1 or points.shape != tests.shape:
+        raise ValueError(f"points and tests must both be (n_items,), got {points.shape} and {tests.shape}")
+    if points.size < size:
+        raise ValueError(f"a trial of {size} needs at least {size} items, got {points.size}")
+    fewest = np.flatnonzero(tests == tests.min())
+    anchor = int(fewest[random.below(len(fewest))])
+    distance = np.abs(points - points[anchor])
+    q = np.ceil(np.partition(distance, size - 1)[size - 1])
+    window = [int(i) for i in np.flatnonzero(distance <= q) if i != anchor]
+    return np.array([anchor, *random.draw(window, size - 1)], dtype=np.int64)

@@ -27,7 +27,7 @@ from vaserender.survey import POSITIONS
 from vaserender.survey.design import balanced_design
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class KitParams:
     """What a kit is made of; ``trials`` None means one trial per item (each shown 4 times)."""
 

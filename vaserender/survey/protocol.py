@@ -2,6 +2,12 @@
 
 Scoring: the chosen item gains 3 points, the 3 others lose 1; all 4 gain a test;
 an item's score is ``points / (tests + 1)``.
+
+A simulated session is the web survey's session (``web/survey.js``): its trials come
+from :func:`~vaserender.survey.design.adaptive_choose` with a
+:class:`~vaserender.survey.prng.SessionRandom` seeded per session and are shuffled
+into screen order as the page does, so a simulated run and a web session without
+attention checks, with the same seed and the same answers, see the same trials.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ import numpy as np
 
 from vaserender.survey import TRIAL_SIZE
 from vaserender.survey.design import adaptive_choose
+from vaserender.survey.prng import MASK, SessionRandom
 
 WIN_POINTS = 3.0
 LOSS_POINTS = -1.0
@@ -33,7 +40,7 @@ def tally(*, trials: np.ndarray, chosen: np.ndarray, n_items: int) -> dict[str, 
     return {"shown": shown, "wins": wins, "points": points, "score": points / (shown + 1.0)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SimulationParams:
     """A simulated session: stop when the points' std reaches ``target_std`` (or ``max_trials``).
 
@@ -48,43 +55,50 @@ class SimulationParams:
     noise: float = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SimulationResult:
     spearman: np.ndarray  # (runs,) Spearman of derived scores with the truth
     trials: np.ndarray  # (runs,) trials each session took
     reached: np.ndarray  # (runs,) bool: the std target was reached before max_trials
     scores: np.ndarray  # (runs, n_items) final scores
+    seeds: np.ndarray  # (runs,) the session seed of each run
+
+
+def record_choice(points: np.ndarray, tests: np.ndarray, items: np.ndarray, chosen: int) -> None:
+    """Score one trial in place: ``items (4,)`` each gain a test and lose 1 point; item ``chosen`` gains 4."""
+    points[items] += LOSS_POINTS
+    tests[items] += 1
+    points[chosen] += WIN_POINTS - LOSS_POINTS
 
 
 def simulate(truth: np.ndarray, *, params: SimulationParams, rng: np.random.Generator) -> SimulationResult:
-    """Run ``params.runs`` independent sessions of the adaptive protocol on ``truth (n_items,)``."""
+    """Run ``params.runs`` independent sessions of the adaptive protocol on ``truth (n_items,)``.
+
+    ``rng`` draws each session's seed (first, all runs at once) and the participant's noise.
+    """
     truth = np.asarray(truth, dtype=float)
     if truth.ndim != 1 or truth.size < params.size:
         raise ValueError(f"truth must be (n_items,) with at least {params.size} items, got shape {truth.shape}")
     if not np.all(np.isfinite(truth)):
         raise ValueError("truth holds a non-finite score")
     runs, n = params.runs, truth.size
+    seeds = rng.integers(0, MASK, size=runs, endpoint=True)
     points = np.zeros((runs, n))
     tests = np.zeros((runs, n))
     done = np.zeros(runs, dtype=np.int64)
-    active = np.ones(runs, dtype=bool)
-    for _ in range(params.max_trials):
-        if not active.any():
-            break
-        rows = np.flatnonzero(active)
-        pick = adaptive_choose(points=points[rows], tests=tests[rows], rng=rng, size=params.size)
-        utility = truth[pick]
-        if params.noise > 0:
-            utility = utility + params.noise * rng.gumbel(size=utility.shape)
-        winner = pick[np.arange(len(rows)), np.argmax(utility, axis=1)]
-        r = rows[:, None]
-        points[r, pick] += LOSS_POINTS
-        tests[r, pick] += 1
-        points[rows, winner] += WIN_POINTS - LOSS_POINTS
-        done[rows] += 1
-        active[rows] = points[rows].std(axis=1) < params.target_std
+    for r in range(runs):
+        random = SessionRandom(int(seeds[r]))
+        while done[r] < params.max_trials and points[r].std() < params.target_std:
+            pick = adaptive_choose(points=points[r], tests=tests[r], random=random, size=params.size)
+            pick = np.array(random.shuffle(pick))  # screen order, as the page draws it
+            utility = truth[pick]
+            if params.noise > 0:
+                utility = utility + params.noise * rng.gumbel(size=utility.shape)
+            record_choice(points[r], tests[r], pick, int(pick[np.argmax(utility)]))
+            done[r] += 1
     scores = points / (tests + 1.0)
-    return SimulationResult(spearman_rows(scores, truth), done, ~active, scores)
+    return SimulationResult(spearman=spearman_rows(scores, truth), trials=done,
+                            reached=points.std(axis=1) >= params.target_std, scores=scores, seeds=seeds)
 
 
 def spearman_rows(scores: np.ndarray, truth: np.ndarray) -> np.ndarray:

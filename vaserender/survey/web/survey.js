@@ -8,12 +8,31 @@
   var params = new URLSearchParams(window.location.search);
   var $ = function (id) { return document.getElementById(id); };
 
-  function mulberry32(a) {
-    return function () {
-      a |= 0; a = (a + 0x6D2B79F5) | 0;
-      var t = Math.imul(a ^ (a >>> 15), 1 | a);
-      t = (t + Math.imul(t ^ (t >>> 7), 61 | t)) ^ t;
-      return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+  /* The session's random numbers: vaserender.survey.prng.SessionRandom, the same
+     integer recipe, so a session is reproducible in Python from its seed. A 32-bit
+     Weyl counter, each value hashed to 32 bits; below(k) = floor(value * k / 2^32). */
+  function SessionRandom(seed) {
+    var state = seed >>> 0;
+    function next() {
+      state = (state + 0x9E3779B9) >>> 0;
+      var z = state;
+      z = Math.imul(z ^ (z >>> 16), 0x21F0AAAD) >>> 0;
+      z = Math.imul(z ^ (z >>> 15), 0x735A2D97) >>> 0;
+      return (z ^ (z >>> 15)) >>> 0;
+    }
+    function below(k) { return Math.floor(next() * k / 4294967296); }
+    return {
+      below: below,
+      shuffle: function (a) {  // Fisher-Yates from the end, on a copy
+        a = a.slice();
+        for (var i = a.length - 1; i > 0; i--) { var j = below(i + 1); var t = a[i]; a[i] = a[j]; a[j] = t; }
+        return a;
+      },
+      draw: function (a, k) {  // k distinct members: the first k steps of Fisher-Yates from the front
+        a = a.slice();
+        for (var j = 0; j < k; j++) { var r = j + below(a.length - j); var t = a[j]; a[j] = a[r]; a[r] = t; }
+        return a.slice(0, k);
+      }
     };
   }
   function newSeed() {
@@ -23,34 +42,32 @@
     return Math.floor(Math.random() * 4294967296);
   }
   var sessionSeed = params.has("seed") ? (parseInt(params.get("seed"), 10) >>> 0) : newSeed();
-  var random = mulberry32(sessionSeed);
-  function shuffle(a) {
-    a = a.slice();
-    for (var i = a.length - 1; i > 0; i--) { var j = Math.floor(random() * (i + 1)); var t = a[i]; a[i] = a[j]; a[j] = t; }
-    return a;
-  }
+  var random = SessionRandom(sessionSeed);
   function text(id) { var t = document.getElementById(id); return t ? t.innerHTML : ""; }
 
   var n = C.items.length;
   var points = new Array(n).fill(0), tests = new Array(n).fill(0);
   var total = C.trials + C.attention.length;
-  var balanced = shuffle(C.balanced);  // balanced mode: the kit's trials in a random order
+  var all = Array.from({ length: n }, function (_, i) { return i; });
+  // balanced mode: the kit's trials in a random order
+  var balanced = C.design === "balanced" ? random.shuffle(C.balanced) : [];
   var state = { participant: "", education: "", index: 0, rows: [], shown: null, start: 0 };
 
-  /* SPEC §8: the anchor is the item with the fewest tests; the others come from the
-     smallest window of points around it that holds 4 items. */
+  /* SPEC §8, as vaserender.survey.design.adaptive_choose draws it: the anchor is one of
+     the items with the fewest tests; the other 3 are drawn from the smallest window of
+     points around it that holds 4 items. */
   function adaptiveTrial() {
-    var order = shuffle(Array.from({ length: n }, function (_, i) { return i; }));
-    var anchor = order[0];
-    order.forEach(function (i) { if (tests[i] < tests[anchor]) anchor = i; });
+    var least = Math.min.apply(null, tests);
+    var fewest = all.filter(function (i) { return tests[i] === least; });
+    var anchor = fewest[random.below(fewest.length)];
     var s = points[anchor];
-    var dist = order.map(function (i) { return Math.abs(points[i] - s); }).sort(function (a, b) { return a - b; });
+    var dist = all.map(function (i) { return Math.abs(points[i] - s); }).sort(function (a, b) { return a - b; });
     var q = Math.ceil(dist[3]);
-    var pool = order.filter(function (i) { return i !== anchor && Math.abs(points[i] - s) <= q; });
-    return [anchor].concat(pool.slice(0, 3));
+    var near = all.filter(function (i) { return i !== anchor && Math.abs(points[i] - s) <= q; });
+    return [anchor].concat(random.draw(near, 3));
   }
   function nextItems(isCheck) {
-    if (isCheck) return shuffle(Array.from({ length: n }, function (_, i) { return i; })).slice(0, 4);
+    if (isCheck) return random.draw(all, 4);
     if (C.design === "balanced") {
       var t = balanced[state.scored % balanced.length];
       return t.map(function (id) { return C.index[id]; });
@@ -66,8 +83,8 @@
   function nextTrial() {
     if (state.index >= total) { finish(); return; }
     var number = state.index + 1;
-    var check = C.attention.indexOf(number) >= 0 ? POS[Math.floor(random() * 4)] : "";
-    var shown = shuffle(nextItems(!!check));
+    var check = C.attention.indexOf(number) >= 0 ? POS[random.below(4)] : "";
+    var shown = random.shuffle(nextItems(!!check));
     state.shown = { items: shown, check: check, number: number };
     $("progress-bar").style.width = (100 * state.index / total) + "%";
     $("progress-text").textContent = "Screen " + number + " of " + total;

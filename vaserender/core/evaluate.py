@@ -9,7 +9,7 @@ goes through :func:`evaluate`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -82,16 +82,96 @@ class Evaluation:
             raise ValueError(f"method must be one of {FITNESS}, got {method!r}")
         return constrained(score, self.max_radius)
 
+    def __getitem__(self, index) -> "Evaluation":
+        """The rows ``index`` (a slice, an index array or a boolean mask)."""
+        index = [index] if isinstance(index, (int, np.integer)) else index
+        return Evaluation(profiles=_profile_rows(self.profiles, index), upright=_view_rows(self.upright, index),
+                          inverted=_view_rows(self.inverted, index), max_radius=self.max_radius[index])
 
-def _rows(p: Profiles, rows: slice) -> Profiles:
+    @staticmethod
+    def concatenate(parts: Sequence["Evaluation"]) -> "Evaluation":
+        """The records of several batches, in order (at least one batch)."""
+        p = [e.profiles for e in parts]
+        return Evaluation(
+            profiles=Profiles(radius=np.concatenate([q.radius for q in p]), height=np.concatenate([q.height for q in p]),
+                              corner=np.concatenate([q.corner for q in p]),
+                              edge_degree=np.concatenate([q.edge_degree for q in p]), subdivisions=p[0].subdivisions),
+            upright=_view_concatenate([e.upright for e in parts]),
+            inverted=_view_concatenate([e.inverted for e in parts]),
+            max_radius=np.concatenate([e.max_radius for e in parts]),
+        )
+
+    def turned(self, which: np.ndarray) -> "Evaluation":
+        """The records after turning the vases where ``which`` (``(n,)`` bool) upside down.
+
+        No vase is measured again: a turned vase's two views swap, and its profile is
+        mirrored, so it keeps its style values (SPEC §4, one vase, two views, one record).
+        """
+        which = np.asarray(which, dtype=bool)
+        p, f = self.profiles, self.profiles.flip()
+        rows = which[:, None]
+        return Evaluation(
+            profiles=Profiles(radius=np.where(rows, f.radius, p.radius), height=np.where(rows, f.height, p.height),
+                              corner=np.where(rows, f.corner, p.corner),
+                              edge_degree=np.where(rows, f.edge_degree, p.edge_degree), subdivisions=p.subdivisions),
+            upright=_view_where(which, self.inverted, self.upright),
+            inverted=_view_where(which, self.upright, self.inverted),
+            max_radius=self.max_radius,
+        )
+
+    def records(self, ids: Sequence[str]) -> list[dict]:
+        """One JSON-ready dict per vase, measured as stored (the upright view).
+
+        ``orientation_score_inverted`` is the other view's orientation score; the
+        preferred orientation is the view with the higher one.
+        """
+        up = self.upright
+        rows = []
+        for i, gid in enumerate(ids):
+            rows.append({
+                "id": gid,
+                "measures": {k: float(v[i]) for k, v in up.raw.items()},
+                "standardised": {k: float(v[i]) for k, v in up.standardised.items()},
+                "style_score": float(up.style[i]),
+                "orientation_score": float(up.orientation[i]),
+                "orientation_score_inverted": float(self.inverted.orientation[i]),
+                "preferred_orientation": "upright" if self.prefers_upright[i] else "inverted",
+                "max_radius": float(self.max_radius[i]),
+                "exceeds_max_radius": bool(self.exceeds_max_radius[i]),
+            })
+        return rows
+
+
+
+def _profile_rows(p: Profiles, rows) -> Profiles:
     return Profiles(radius=p.radius[rows], height=p.height[rows], corner=p.corner[rows],
                     edge_degree=p.edge_degree[rows], subdivisions=p.subdivisions)
+
+
+def _view_rows(v: View, rows) -> View:
+    return View(raw={k: np.asarray(a)[rows] for k, a in v.raw.items()},
+                standardised={k: np.asarray(a)[rows] for k, a in v.standardised.items()},
+                style=v.style[rows], orientation=v.orientation[rows])
+
+
+def _view_concatenate(views: Sequence[View]) -> View:
+    return View(raw={k: np.concatenate([v.raw[k] for v in views]) for k in views[0].raw},
+                standardised={k: np.concatenate([v.standardised[k] for v in views]) for k in views[0].standardised},
+                style=np.concatenate([v.style for v in views]),
+                orientation=np.concatenate([v.orientation for v in views]))
+
+
+def _view_where(which: np.ndarray, a: View, b: View) -> View:
+    """Rows of ``a`` where ``which``, else of ``b``."""
+    return View(raw={k: np.where(which, a.raw[k], b.raw[k]) for k in b.raw},
+                standardised={k: np.where(which, a.standardised[k], b.standardised[k]) for k in b.standardised},
+                style=np.where(which, a.style, b.style), orientation=np.where(which, a.orientation, b.orientation))
 
 
 def evaluate(genotypes: Genotypes, *, weights: Weights, standardisation: Standardisation) -> Evaluation:
     """Profiles, measures (once) and scores of ``n`` genotypes, upright as stored and inverted."""
     shapes = profiles(genotypes)
-    parts = [profile_measures(_rows(shapes, slice(i, i + CHUNK))) for i in range(0, max(len(shapes), 1), CHUNK)]
+    parts = [profile_measures(_profile_rows(shapes, slice(i, i + CHUNK))) for i in range(0, max(len(shapes), 1), CHUNK)]
     raw = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
     return Evaluation(
         profiles=shapes,

@@ -1,5 +1,23 @@
 """The evolutionary search of SPEC §6: the first and final methods and Birkhoff-only.
 
+Every vase is scored once, by :func:`vaserender.core.evaluate.evaluate`, and carries
+that record (both views) for as long as it lives in the population.
+
+Orientation, as this module reads SPEC §6:
+
+* **final**: fitness is the style score alone. Each child is flipped with probability
+  ``flip`` before it is scored (a mutation: it is then a new vase, measured as
+  stored). After scoring, *every* member of the pool (the children and the parents
+  that joined them) whose orientation score is negative is turned over with
+  probability ``orientation_flip``. A turned vase is not measured again: its record's
+  two views swap, so it keeps its style score and its orientation score becomes the
+  other view's. Parents meet this rule again every generation, so nearly the whole
+  population ends up right way up.
+* **first**: fitness is ``S + O``, so selection itself prefers the better way up, and
+  the original leaves orientation to mutation: only the child flip, no correction.
+* **birkhoff**: fitness is ``M1`` (modified), which does not depend on orientation;
+  only the child flip, no correction.
+
 One run is a pure function of its parameters and a ``numpy.random.Generator``.
 """
 
@@ -10,12 +28,11 @@ from typing import Callable
 
 import numpy as np
 
+from vaserender.core.evaluate import FITNESS, Evaluation, evaluate
 from vaserender.core.genotype import BREAK_LOW, BREAK_SPAN, N_GENES, Genotypes, random_break_values, sample
-from vaserender.core.measures import measures
-from vaserender.core.profile import profiles
-from vaserender.core.scores import Standardisation, Weights, constrained, orientation_score, style_score
+from vaserender.core.scores import Standardisation, Weights
 
-METHODS = ("first", "final", "birkhoff")
+METHODS = FITNESS
 
 
 def check_probabilities(params: object, names: tuple[str, ...]) -> None:
@@ -26,7 +43,7 @@ def check_probabilities(params: object, names: tuple[str, ...]) -> None:
             raise ValueError(f"{name} is a probability, got {p}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EvolutionParams:
     """Parameters of one run, with the published defaults.
 
@@ -34,6 +51,8 @@ class EvolutionParams:
     ``"scaled"`` subtracts ``(threshold - D) / threshold`` (the final method),
     ``"linear"`` subtracts ``threshold - D`` (the first method). ``None`` picks the
     method's own rule. ``few_points_base`` ``None`` takes the weight table's value.
+    ``flip`` is the chance to flip each child before scoring; ``orientation_flip`` the
+    final method's chance to turn over a pool member with ``O < 0`` after scoring.
     """
 
     method: str = "final"
@@ -78,18 +97,20 @@ class EvolutionParams:
         return {**asdict(self), "penalty": self.penalty_rule}
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class EvolutionResult:
     """The final population (best first) and the run's history.
 
     Attributes:
         population: the last generation, sorted by fitness, best first.
+        evaluation: the record of each, same order, upright as in ``population``.
         fitness: ``(population,)`` fitness of each, same order.
         best, mean: ``(generations + 1,)`` best and mean fitness per generation (0 = initial).
         weights: the weights actually used (with the drawn ``few_points`` weight).
     """
 
     population: Genotypes
+    evaluation: Evaluation
     fitness: np.ndarray
     best: np.ndarray
     mean: np.ndarray
@@ -104,25 +125,6 @@ def run_weights(weights: Weights, params: EvolutionParams, rng: np.random.Genera
         return weights
     base = weights.get("few_points") if params.few_points_base is None else params.few_points_base
     return weights.replace(few_points=float(base + params.few_points_spread * rng.standard_normal()))
-
-
-def fitness_function(
-    params: EvolutionParams, weights: Weights, standardisation: Standardisation
-) -> Callable[[Genotypes], tuple[np.ndarray, np.ndarray]]:
-    """``f(genotypes) -> (fitness, orientation score)``, both ``(n,)``."""
-
-    def evaluate(g: Genotypes) -> tuple[np.ndarray, np.ndarray]:
-        raw = measures(g)
-        max_radius = profiles(g).max_radius
-        if params.method == "birkhoff":
-            return constrained(raw["birkhoff_modified"], max_radius), np.zeros(len(g))
-        std = standardisation.apply(raw)
-        style = style_score(std, weights)
-        orient = orientation_score(std, weights)
-        total = style + orient if params.method == "first" else style
-        return constrained(total, max_radius), orient
-
-    return evaluate
 
 
 def crossover(
@@ -162,6 +164,18 @@ def flip_some(g: Genotypes, which: np.ndarray) -> Genotypes:
     )
 
 
+def turn_negative(
+    rng: np.random.Generator, g: Genotypes, scores: Evaluation, probability: float
+) -> tuple[Genotypes, Evaluation, np.ndarray]:
+    """Turn over each vase with ``O < 0`` with ``probability``; its record's views swap (SPEC §6).
+
+    Returns the vases as now stored, their records (a turned vase keeps its style
+    values) and the ``(n,)`` bool mask of the turned ones.
+    """
+    turn = (scores.upright.orientation < 0) & (rng.random(len(g)) < probability)
+    return flip_some(g, turn), scores.turned(turn), turn
+
+
 def select(
     fitness: np.ndarray, radii: np.ndarray, *, count: int, threshold: float, rule: str
 ) -> np.ndarray:
@@ -195,11 +209,11 @@ def evolve(
 ) -> EvolutionResult:
     """Run the GA for ``params.generations`` generations from ``initial`` (or a random population)."""
     weights = run_weights(weights, params, rng)
-    evaluate = fitness_function(params, weights, standardisation)
     pop = sample(rng, params.population) if initial is None else initial
     if len(pop) != params.population:
         raise ValueError(f"initial population has {len(pop)} vases, expected {params.population}")
-    fit, _ = evaluate(pop)
+    scores = evaluate(pop, weights=weights, standardisation=standardisation)
+    fit = scores.fitness(params.method)
     best, mean = [fit.max()], [fit.mean()]
     evaluations = len(pop)
     n_children = params.children_per_parent * params.population
@@ -209,31 +223,27 @@ def evolve(
         children = crossover(rng, pop[first], pop[second])
         children = mutate(rng, children, params)
         children = flip_some(children, rng.random(n_children) < params.flip)
-        if params.method == "final":
-            # Both orientations in one batch: a child with O < 0 may be turned over.
-            both_fit, both_orient = evaluate(Genotypes.concatenate([children, children.flip()]))
-            child_fit, child_orient = both_fit[:n_children], both_orient[:n_children]
-            turn = (child_orient < 0) & (rng.random(n_children) < params.orientation_flip)
-            children = flip_some(children, turn)
-            child_fit = np.where(turn, both_fit[n_children:], child_fit)
-        else:
-            child_fit, _ = evaluate(children)
+        child_scores = evaluate(children, weights=weights, standardisation=standardisation)
         evaluations += n_children
         pool = Genotypes.concatenate([children, pop])
-        pool_fit = np.concatenate([child_fit, fit])
+        pool_scores = Evaluation.concatenate([child_scores, scores])
+        if params.method == "final":
+            pool, pool_scores, _ = turn_negative(rng, pool, pool_scores, params.orientation_flip)
+        pool_fit = pool_scores.fitness(params.method)
         keep = select(
             pool_fit,
-            profiles(pool).radius,
+            pool_scores.profiles.radius,
             count=params.population,
             threshold=params.similarity_threshold,
             rule=params.penalty_rule,
         )
-        pop, fit = pool[keep], pool_fit[keep]
+        pop, scores, fit = pool[keep], pool_scores[keep], pool_fit[keep]
         best.append(fit.max())
         mean.append(fit.mean())
     order = np.argsort(-fit, kind="stable")
     return EvolutionResult(
         population=pop[order],
+        evaluation=scores[order],
         fitness=fit[order],
         best=np.array(best),
         mean=np.array(mean),

@@ -6,9 +6,18 @@ descriptors that a person sees as different shapes (:data:`DESCRIPTORS`), so a r
 returns a whole range of good designs. Objective = the style score ``S`` under any
 weights, with the −40 radius constraint; vases that break the constraint never
 reach the output. Orientation is handled as in the final method: each proposal is
-turned over with probability ``flip``, and then, if its orientation score is
-negative, with probability ``orientation_flip``; the archive stores the vase the
-way up it was scored (descriptors such as ``widest_height`` change with a flip).
+turned over with probability ``flip`` and scored (one record, both views); then, if
+its orientation score is negative, it is turned over with probability
+``orientation_flip`` without being measured again: its views swap, so it keeps its
+style score (SPEC §4, §6). The archive stores the vase the way up it ends, with the
+descriptors of that way up (``taper`` and ``widest_height`` change with a flip).
+
+**Our reading** of the final method's pool-wide rule here: in the GA the pool is the
+children plus the parents, who compete for their places again every generation and
+so meet the rule again. In MAP-Elites an elite never competes again for its cell (it
+is only replaced by a better proposal for that cell); the pool of one step is the
+batch of proposals, so the rule applies to every proposal, including those that copy
+an elite unchanged. The rule and its code are the GA's (:func:`~vaserender.search.ga.turn_negative`).
 
 Solutions (the emitters' space) have 8 real genes: the 5 genes ``x`` and one gene
 ``u_k`` per break (**our choice** of mapping, :func:`decode`):
@@ -34,11 +43,11 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from vaserender.search import diversity
-from vaserender.search.ga import check_probabilities, flip_some
+from vaserender.search.ga import check_probabilities, flip_some, turn_negative
+from vaserender.core.evaluate import Evaluation, evaluate
 from vaserender.core.genotype import BREAK_LOW, BREAK_SPAN, N_BREAKS, N_GENES, Genotypes, sample
-from vaserender.core.measures import measures
-from vaserender.core.profile import Profiles, profiles
-from vaserender.core.scores import RADIUS_PENALTY, Standardisation, Weights, constrained, orientation_score, style_score
+from vaserender.core.profile import Profiles
+from vaserender.core.scores import RADIUS_PENALTY, Standardisation, Weights
 
 SOLUTION_DIM = N_GENES + N_BREAKS
 _BINS = BREAK_SPAN + 1  # nodes per break range
@@ -46,7 +55,7 @@ NO_BREAK_GENE = -0.5
 EMITTERS = ("iso_line", "gaussian", "cma_me")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Descriptor:
     """A behaviour descriptor: ``compute(profiles, raw measures) -> (n,)``, its default grid."""
 
@@ -101,24 +110,24 @@ def _fullness(p: Profiles, raw: Mapping[str, np.ndarray]) -> np.ndarray:
 DESCRIPTORS: dict[str, Descriptor] = {
     d.name: d
     for d in (
-        Descriptor("bulge", _bulge, -0.65, 0.65, 12,
-                   "mean radius of the middle 26 nodes minus that of the 12 at each end "
+        Descriptor(name="bulge", compute=_bulge, low=-0.65, high=0.65, cells=12,
+                   description="mean radius of the middle 26 nodes minus that of the 12 at each end "
                    "(positive: a bellied vase; negative: a waisted one)"),
-        Descriptor("taper", _taper, -0.85, 0.85, 12,
-                   "mean radius of the upper 25 nodes minus that of the lower 25 "
+        Descriptor(name="taper", compute=_taper, low=-0.85, high=0.85, cells=12,
+                   description="mean radius of the upper 25 nodes minus that of the lower 25 "
                    "(positive: wider at the top; negative: wider at the base)"),
-        Descriptor("widest_height", _widest_height, 0.0, 1.0, 12,
-                   "height of the widest node as a fraction of the vase's height (0 base, 1 rim)"),
-        Descriptor("rim_to_base", _rim_to_base, -2.0, 2.0, 12,
-                   "log2 of rim radius over base radius (negative: narrow mouth; positive: flared)"),
-        Descriptor("n_points", _n_points, 1.5, 12.5, 11,
-                   "number of characteristic points N (SPEC §3), one cell per value"),
-        Descriptor("corners", _corners, -0.5, 3.5, 4,
-                   "number of corners (breaks): 0 is a smooth vase"),
-        Descriptor("mean_radius", _mean_radius, 0.5, 2.0, 12,
-                   "mean radius of the 50 nodes: a slim vase (low) or a stout one (high), height being fixed"),
-        Descriptor("fullness", _fullness, 0.25, 1.0, 10,
-                   "mean radius over widest radius (low: a slim vase with a bulge; 1: a cylinder)"),
+        Descriptor(name="widest_height", compute=_widest_height, low=0.0, high=1.0, cells=12,
+                   description="height of the widest node as a fraction of the vase's height (0 base, 1 rim)"),
+        Descriptor(name="rim_to_base", compute=_rim_to_base, low=-2.0, high=2.0, cells=12,
+                   description="log2 of rim radius over base radius (negative: narrow mouth; positive: flared)"),
+        Descriptor(name="n_points", compute=_n_points, low=1.5, high=12.5, cells=11,
+                   description="number of characteristic points N (SPEC §3), one cell per value"),
+        Descriptor(name="corners", compute=_corners, low=-0.5, high=3.5, cells=4,
+                   description="number of corners (breaks): 0 is a smooth vase"),
+        Descriptor(name="mean_radius", compute=_mean_radius, low=0.5, high=2.0, cells=12,
+                   description="mean radius of the 50 nodes: a slim vase (low) or a stout one (high), height being fixed"),
+        Descriptor(name="fullness", compute=_fullness, low=0.25, high=1.0, cells=10,
+                   description="mean radius over widest radius (low: a slim vase with a bulge; 1: a cylinder)"),
     )
 }
 #: Over valid random profiles (maximum radius <= 2), taper is the second principal
@@ -129,13 +138,13 @@ DESCRIPTORS: dict[str, Descriptor] = {
 DEFAULT_DESCRIPTORS = ("bulge", "taper")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MapElitesParams:
     """Parameters of one MAP-Elites run.
 
     ``cells`` and ``ranges`` default to each descriptor's own. Each iteration every
-    emitter proposes ``batch_size`` vases (each scored in both orientations, one
-    evaluation); the first batch of every emitter is random genotypes (SPEC §1).
+    emitter proposes ``batch_size`` vases (each measured once: one evaluation, one record
+    for both views); the first batch of every emitter is random genotypes (SPEC §1).
     ``sigma`` is the isotropic mutation (``iso_sigma`` of the iso+line emitter,
     ``sigma`` of the Gaussian one, ``sigma0`` of CMA-ME); ``line_sigma`` is the
     iso+line emitter's step along the line between two elites.
@@ -193,28 +202,33 @@ class MapElitesParams:
                 "ranges": [list(r) for r in self.ranges], "evaluations": self.evaluations}
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class MapElitesResult:
     """The archive's elites (best first) and the run's history.
 
     Attributes:
         elites: ``(k,)`` genotypes, one per filled cell, upright as scored.
+        evaluation: the record of each elite (one vase, two views), upright as in ``elites``.
         objective: ``(k,)`` constrained style score of each.
-        orientation: ``(k,)`` orientation score of each.
         descriptors: ``(k, d)`` descriptor values.
         cell: ``(k,)`` flat cell index (row-major over ``params.cells``).
         history: per iteration ``coverage``, ``best`` and ``qd_score`` (``(iterations,)``).
     """
 
     elites: Genotypes
+    evaluation: Evaluation
     objective: np.ndarray
-    orientation: np.ndarray
     descriptors: np.ndarray
     cell: np.ndarray
     weights: Weights
     params: MapElitesParams
     evaluations: int
     history: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """``(k,)`` orientation score of each elite, upright as stored."""
+        return self.evaluation.upright.orientation
 
     @property
     def cells(self) -> int:
@@ -295,19 +309,12 @@ def descriptor_values(p: Profiles, raw: Mapping[str, np.ndarray], names: tuple[s
     return np.stack([DESCRIPTORS[n].compute(p, raw) for n in names], axis=1)
 
 
-def evaluator(
-    *, weights: Weights, standardisation: Standardisation, descriptors: tuple[str, ...]
-) -> Callable[[Genotypes], tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """``f(genotypes) -> (objective (n,), orientation score (n,), descriptors (n, d))``."""
+def archive_values(scores: Evaluation, descriptors: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``(objective (n,), descriptors (n, d))`` of vases' records, upright as stored.
 
-    def evaluate(g: Genotypes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        raw = measures(g)
-        p = profiles(g)
-        std = standardisation.apply(raw)
-        objective = constrained(style_score(std, weights), p.max_radius)
-        return objective, orientation_score(std, weights), descriptor_values(p, raw, descriptors)
-
-    return evaluate
+    The objective is the style score with the radius constraint (the final method's fitness).
+    """
+    return scores.fitness("final"), descriptor_values(scores.profiles, scores.upright.raw, descriptors)
 
 
 def _seeds(rng: np.random.Generator, count: int) -> list[int]:
@@ -347,9 +354,10 @@ def map_elites(
     from ribs.archives import GridArchive
 
     seeds = _seeds(rng, params.emitters + 1)
-    archive = GridArchive(solution_dim=SOLUTION_DIM, dims=params.cells, ranges=params.ranges, seed=seeds[0])
+    # ``corrected``: the vase was turned after it was measured, so its record is the other view's.
+    archive = GridArchive(solution_dim=SOLUTION_DIM, dims=params.cells, ranges=params.ranges, seed=seeds[0],
+                          extra_fields={"corrected": ((), np.bool_)})
     emitters = _make_emitters(archive, params, rng, seeds[1:])
-    evaluate = evaluator(weights=weights, standardisation=standardisation, descriptors=params.descriptors)
     history: dict[str, list[float]] = {"coverage": [], "best": [], "qd_score": []}
     evaluations = 0
     for _ in range(params.iterations):
@@ -359,16 +367,13 @@ def map_elites(
         g = decode(solutions)
         turned = rng.random(n) < params.flip
         g = flip_some(g, turned)
-        fit, orient, desc = evaluate(Genotypes.concatenate([g, g.flip()]))
-        correct = (orient[:n] < 0) & (rng.random(n) < params.orientation_flip)
-        g = flip_some(g, correct)
-        fit = np.where(correct, fit[n:], fit[:n])
-        orient = np.where(correct, orient[n:], orient[:n])
-        desc = np.where(correct[:, None], desc[n:], desc[:n])
-        # The archive keeps each vase the way up it was scored; unflipped rows keep their genes.
-        solutions = np.where((turned ^ correct)[:, None], encode(g), solutions)
+        g, records, corrected = turn_negative(
+            rng, g, evaluate(g, weights=weights, standardisation=standardisation), params.orientation_flip)
+        fit, desc = archive_values(records, params.descriptors)
+        # The archive keeps each vase the way up it ends; unturned rows keep their genes.
+        solutions = np.where((turned ^ corrected)[:, None], encode(g), solutions)
         evaluations += n
-        add_info = archive.add(solution=solutions, objective=fit, measures=desc)
+        add_info = archive.add(solution=solutions, objective=fit, measures=desc, corrected=corrected)
         start = 0
         for e, part in zip(emitters, asked):
             end = start + len(part)
@@ -381,15 +386,17 @@ def map_elites(
         history["best"].append(float(objective.max()) if objective.size else float(RADIUS_PENALTY))
         history["qd_score"].append(float((objective - RADIUS_PENALTY).sum()))
 
-    data = archive.data(["solution", "objective", "measures", "index"])
+    data = archive.data(["solution", "objective", "measures", "index", "corrected"])
     keep = data["objective"] > RADIUS_PENALTY
     order = np.lexsort((data["index"][keep], -data["objective"][keep]))  # best first, ties by cell
     elites = decode(data["solution"][keep][order])
-    _, orientation, _ = evaluate(elites)
+    corrected = data["corrected"][keep][order].astype(bool)
+    # The records as scored: a corrected elite was measured the other way up.
+    scores = evaluate(flip_some(elites, corrected), weights=weights, standardisation=standardisation).turned(corrected)
     return MapElitesResult(
         elites=elites,
+        evaluation=scores,
         objective=data["objective"][keep][order].astype(np.float64),
-        orientation=orientation,
         descriptors=data["measures"][keep][order].astype(np.float64),
         cell=data["index"][keep][order].astype(np.int64),
         weights=weights,

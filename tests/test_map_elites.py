@@ -9,10 +9,13 @@ from vaserender.cli import main
 from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, sample
 from vaserender.core.measures import measures
 from vaserender.io import load_standardisation
+from vaserender.core.evaluate import evaluate
+from vaserender.core.measures import STYLE_MEASURES
 from vaserender.search.map_elites import (
-    DESCRIPTORS, SOLUTION_DIM, MapElitesParams, decode, encode, evaluator, map_elites, map_elites_population, select,
+    DESCRIPTORS, SOLUTION_DIM, MapElitesParams, archive_values, decode, encode, map_elites, map_elites_population,
+    select,
 )
-from vaserender.core.scores import FINAL, orientation_score
+from vaserender.core.scores import FINAL
 
 SMALL = MapElitesParams(emitters=2, batch_size=20, iterations=8, cells=(6, 6))
 
@@ -71,29 +74,43 @@ def test_archive_fills_cells(small_run):
     assert (np.diff(r.history["best"]) >= 0).all()
 
 
-def test_elites_rescore_to_their_stored_values(table, small_run):
+def test_elites_carry_the_records_they_were_scored_with(table, small_run):
     r = small_run
-    objective, orient, desc = evaluator(weights=FINAL, standardisation=table, descriptors=SMALL.descriptors)(r.elites)
-    assert np.allclose(objective, r.objective) and np.allclose(desc, r.descriptors) and np.allclose(orient, r.orientation)
+    objective, desc = archive_values(r.evaluation, SMALL.descriptors)
+    assert np.array_equal(objective, r.objective) and np.allclose(desc, r.descriptors)
+    assert np.array_equal(r.orientation, r.evaluation.upright.orientation)
     assert np.array_equal(dv.cell_index(desc, ranges=np.array(SMALL.ranges), cells=np.array(SMALL.cells)), r.cell)
     assert (r.objective > -40).all()
+    # Each record is the vase measured one way up: as stored, or (turned after scoring) the other way.
+    as_stored = evaluate(r.elites, weights=FINAL, standardisation=table)
+    other_way = evaluate(r.elites.flip(), weights=FINAL, standardisation=table)
+    def agree(a, b):  # equal up to the last bits of batched floating point
+        return np.all([np.isclose(a[k], b[k], rtol=1e-9, atol=1e-9) for k in STYLE_MEASURES], axis=0)
+
+    same, turned = agree(r.evaluation.upright.raw, as_stored.upright.raw), agree(r.evaluation.upright.raw, other_way.upright.raw)
+    assert (same | turned).all() and (turned & ~same).any()
+    np.testing.assert_allclose(r.evaluation.upright.orientation[~same], other_way.inverted.orientation[~same], rtol=1e-9)
     rows = r.records()
     assert set(rows[0]) >= {"id", "x", "breaks", "fitness", "descriptors", "cell", "cell_index"}
     assert set(rows[0]["descriptors"]) == set(SMALL.descriptors)
 
 
 def test_orientation_is_corrected_as_in_the_final_method(table):
-    def negative_share(p):
-        r = map_elites(np.random.default_rng(3), params=p, weights=FINAL, standardisation=table)
-        o_flipped = orientation_score(table.apply(measures(r.elites.flip())), FINAL)
-        return r, o_flipped, float((r.orientation < 0).mean())
+    def run_with(orientation_flip):
+        p = MapElitesParams(emitters=2, batch_size=20, iterations=5, cells=(6, 6), flip=0.0,
+                            orientation_flip=orientation_flip)
+        return map_elites(np.random.default_rng(3), params=p, weights=FINAL, standardisation=table)
 
-    always = MapElitesParams(emitters=2, batch_size=20, iterations=5, cells=(6, 6), flip=0.0, orientation_flip=1.0)
-    r, o_flipped, share = negative_share(always)
-    # Every stored vase was turned over when its score was negative: upright O >= 0, or both ways negative.
-    assert ((r.orientation >= 0) | (o_flipped < 0)).all()
-    never = MapElitesParams(emitters=2, batch_size=20, iterations=5, cells=(6, 6), flip=0.0, orientation_flip=0.0)
-    assert negative_share(never)[2] > share
+    always = run_with(1.0)
+    up, down = always.evaluation.upright.orientation, always.evaluation.inverted.orientation
+    # Every stored vase was turned over when its score was negative: O >= 0, or both ways negative.
+    assert ((up >= 0) | (down < 0)).all()
+    # A turned vase keeps its style score: some elites differ from their measurement as stored.
+    fresh = evaluate(always.elites, weights=FINAL, standardisation=table)
+    assert not np.allclose(fresh.upright.style, always.evaluation.upright.style, rtol=1e-9, atol=1e-9)
+    assert np.array_equal(always.evaluation.upright.style, always.evaluation.inverted.style)
+    never = run_with(0.0)
+    assert (never.orientation < 0).mean() > (up < 0).mean()
 
 
 def test_objective_grid(small_run):
@@ -274,7 +291,7 @@ def test_bench_diversity_refuses_an_unknown_baseline():
 
 def test_bench_diversity_target_needs_a_full_set():
     """Ratios that meet the target do not count when a seed's selection is short of vases."""
-    from vaserender.cli.bench_diversity import _average
+    from vaserender.bench.diversity import average_comparisons
 
     def comparison(qd_vases):
         ga = {"vases": 4, "mean_fitness": 1.0, "mean_pairwise_difference": 10.0,
@@ -286,11 +303,11 @@ def test_bench_diversity_target_needs_a_full_set():
                                    "mean_pairwise_difference_invariant", "distinct_designs_invariant")}
         return {"ga": ga, "map_elites": qd, "trade_off": [row]}
 
-    full = _average([comparison(4), comparison(4)], (10.0,), count=4)
+    full = average_comparisons([comparison(4), comparison(4)], (10.0,), count=4)
     assert full["fitness_ratio"] == pytest.approx(0.95) and full["pairwise_difference_ratio_invariant"] == 2.4
     assert full["target"]["met"] and full["target"]["met_invariant"]
     assert full["target"]["met_invariant_at_thresholds"] == [10.0]
-    short = _average([comparison(4), comparison(3)], (10.0,), count=4)
+    short = average_comparisons([comparison(4), comparison(3)], (10.0,), count=4)
     assert not short["target"]["met"] and not short["target"]["met_invariant"]
     assert short["target"]["met_invariant_at_thresholds"] == []
 

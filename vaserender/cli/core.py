@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError, clean_errors, int_list, name_list
+from vaserender.cli.outputs import check_output, check_png, run_record_path, write_rows_and_picture
 
 OUTPUT = click.Path(dir_okay=False, writable=True, path_type=Path)
-
-
-def _check_output(path: Path) -> None:
-    if path.exists() and path.is_dir():
-        raise UsageError(f"{path}: is a folder; give a file name")
-    if path.suffix not in (".jsonl", ".json", ".parquet", ".ndjson"):
-        raise UsageError(f"{path}: output must end in .jsonl or .parquet")
+#: GA options of ``evolve`` that mean nothing to a MAP-Elites run.
+GA_ONLY = ("population", "children_per_parent", "generations", "gene_mutation", "break_toggle",
+           "break_move", "similarity_threshold", "penalty")
 
 
 @click.command()
@@ -42,21 +38,19 @@ def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
     from vaserender.core import genotype
     from vaserender import io
 
-    _check_output(output)
+    check_output(output)
     g = genotype.sample(np.random.default_rng(seed), count * (200 if spanning else 1))
     source = "random"
     if spanning:
-        from vaserender.core.evaluate import spanning_indices
-        from vaserender.core.measures import measures
+        from vaserender.core.evaluate import evaluate
         from vaserender.core.scores import FINAL
+        from vaserender.search.spanning import spanning_indices
 
-        from vaserender.core.profile import profiles
-        from vaserender.core.scores import MAX_RADIUS
-
-        g = g[profiles(g).max_radius <= MAX_RADIUS]  # viable designs only (SPEC §6 constraint)
+        scores = evaluate(g, weights=FINAL, standardisation=io.load_standardisation())
+        viable = ~scores.exceeds_max_radius  # viable designs only (SPEC §6 constraint)
+        g, std = g[viable], {k: v[viable] for k, v in scores.upright.standardised.items()}
         if len(g) < count:
             raise UsageError(f"only {len(g)} of the pool are within the radius limit; ask for fewer")
-        std = io.load_standardisation().apply(measures(g))
         names = [k for k in FINAL.values if k in std]
         g = g[np.sort(spanning_indices(np.stack([std[k] for k in names], axis=1), count))]
         source = "control"
@@ -74,19 +68,22 @@ def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
 def measure(genotype_file: Path, output: Path, weights_spec: str, standardisation: Path | None) -> None:
     """Measure vases: raw and standardised measures, style and orientation scores.
 
+    Each vase is measured once, the way up it is stored; the inverted view has the
+    same style values and negated orientation values (its orientation score is
+    `orientation_score_inverted`).
+
     \b
     Example:
       vaserender measure outputs/random.jsonl -o outputs/measures.jsonl --weights final
     """
     from vaserender import io
-    from vaserender.core.evaluate import assess
+    from vaserender.core.evaluate import evaluate
 
-    _check_output(output)
+    check_output(output)
     weights = io.load_weights(weights_spec)
     table = io.load_standardisation(standardisation)
     ids, genotypes = io.read_genotypes(genotype_file)
-    result = assess(genotypes, weights=weights, standardisation=table)
-    rows = result.records(ids)
+    rows = evaluate(genotypes, weights=weights, standardisation=table).records(ids)
     for row, gen in zip(rows, genotypes.records()):
         row["x"], row["breaks"] = gen["x"], gen["breaks"]
         row["weights"] = weights.name
@@ -106,7 +103,7 @@ def measure(genotype_file: Path, output: Path, weights_spec: str, standardisatio
 @click.option("--break-toggle", type=click.FloatRange(0, 1), default=0.05, show_default=True)
 @click.option("--break-move", type=click.FloatRange(0, 1), default=0.2, show_default=True)
 @click.option("--flip", type=click.FloatRange(0, 1), default=0.2, show_default=True)
-@click.option("--orientation-flip", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Final method: chance to flip a child whose orientation score is negative.")
+@click.option("--orientation-flip", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Final method and map-elites: chance to turn over a vase whose orientation score is negative, after scoring (final: every member of the pool).")
 @click.option("--similarity-threshold", type=click.FloatRange(0), default=10.0, show_default=True)
 @click.option("--penalty", type=click.Choice(["scaled", "linear"]), default=None, help="Similarity penalty rule; default: the method's.")
 @click.option("--few-points-base", type=float, default=None, help="Final method: base weight of few_points (default: the table's, 0.1).")
@@ -138,23 +135,20 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
       vaserender evolve --method final --weights final --generations 100 --seed 7 -o outputs/evolved.jsonl
       vaserender evolve --method map-elites --seed 7 -o outputs/archive.jsonl --plot outputs/archive.png
     """
-    import numpy as np
-
     from vaserender import io
-    from vaserender.core.evaluate import assess
-    from vaserender.search.ga import EvolutionParams, evolve as run
 
-    _check_output(output)
+    check_output(output)
     qd_options = {"descriptors": descriptors, "cells": cells, "emitter": emitter, "emitters": emitters,
-                  "batch_size": batch_size, "iterations": iterations, "sigma": sigma, "plot": plot}
+                  "batch_size": batch_size, "iterations": iterations, "sigma": sigma}
     if method == "map-elites":
-        from vaserender.cli.select import evolve_map_elites
-
-        return evolve_map_elites(weights_spec=weights_spec, seed=seed, initial=initial, standardisation=standardisation,
-                                 output=output, options=options, **qd_options)
-    given = [name for name, value in qd_options.items() if value is not None]
+        return _evolve_map_elites(weights_spec=weights_spec, seed=seed, initial=initial, standardisation=standardisation,
+                                  output=output, plot=plot, options=options, qd_options=qd_options)
+    given = [name for name, value in {**qd_options, "plot": plot}.items() if value is not None]
     if given:
         raise UsageError(f"--{given[0].replace('_', '-')} applies only to --method map-elites")
+    from vaserender.search.ga import EvolutionParams
+    from vaserender.search.runs import ga_run
+
     weights = io.load_weights(weights_spec or ("first" if method == "first" else "final"))
     table = io.load_standardisation(standardisation)
     initial_ids, initial_genotypes = io.read_genotypes(initial) if initial else (None, None)
@@ -162,43 +156,69 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
         params = EvolutionParams(method=method, **options)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    start = time.perf_counter()
     try:
-        result = run(np.random.default_rng(seed), params=params, weights=weights, standardisation=table, initial=initial_genotypes)
+        run = ga_run(seed, params=params, weights=weights, standardisation=table, initial=initial_genotypes)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    seconds = time.perf_counter() - start
-    scores = assess(result.population, weights=result.weights, standardisation=table)
-    rows = scores.records(result.population.ids())
-    for rank, (row, gen) in enumerate(zip(rows, result.population.records())):
-        row.update({"x": gen["x"], "breaks": gen["breaks"], "rank": rank, "fitness": float(result.fitness[rank]),
-                    "source": "birkhoff" if method == "birkhoff" else "evolved", "method": method, "seed": seed})
-    record = {
-        "command": "evolve",
-        "seed": seed,
-        "method": method,
-        "weights": result.weights.to_dict(),
-        "weights_source": weights.name,
-        "parameters": result.params.to_dict(),
-        "initial": str(initial) if initial else None,
-        "standardisation": str(standardisation) if standardisation else "shipped:" + io.STANDARDISATION_FILE.name,
-        "software": io.software_versions(),
-        "evaluations": result.evaluations,
-        "seconds": round(seconds, 4),
-        "history": {"best": result.best.tolist(), "mean": result.mean.tolist()},
-        "output": output.name,
-    }
+    record = {**run.record, "initial": str(initial) if initial else None,
+              "standardisation": _standardisation_source(standardisation), "output": output.name}
     record_path = run_record_path(output)
     with io.atomic_path(record_path) as tmp_record:
         io.write_json(tmp_record, record)
-        io.write_records(output, rows)
-    click.echo(f"evolved {len(rows)} vases ({method}, {params.generations} generations, {seconds:.2f} s): "
-               f"best fitness {result.fitness[0]:.4f}; wrote {output} and {record_path}")
+        io.write_records(output, run.rows)
+    click.echo(f"evolved {len(run.rows)} vases ({method}, {params.generations} generations, {run.seconds:.2f} s): "
+               f"best fitness {run.result.fitness[0]:.4f}; wrote {output} and {record_path}")
 
 
-def run_record_path(output: Path) -> Path:
-    """``outputs/evolved.jsonl`` -> ``outputs/evolved.run.json``."""
-    return output.with_name(output.name.rsplit(".", 1)[0] + ".run.json")
+def _evolve_map_elites(*, weights_spec, seed, initial, standardisation, output, plot, options, qd_options) -> None:
+    """The ``evolve --method map-elites`` branch: check the options, run, write archive, record and plot."""
+    from vaserender import io
+    from vaserender.plots.archive import archive_heatmap
+    from vaserender.search.ga import EvolutionParams
+    from vaserender.search.map_elites import MapElitesParams
+    from vaserender.search.runs import map_elites_run
+
+    ctx = click.get_current_context()
+    for name in GA_ONLY:
+        if ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
+            raise UsageError(f"--{name.replace('_', '-')} applies only to the GA methods, not map-elites")
+    if initial is not None:
+        raise UsageError("--initial applies only to the GA methods, not map-elites")
+    check_png(plot, "--plot", output)
+    kwargs = {k: v for k, v in qd_options.items() if v is not None and k not in ("descriptors", "cells")}
+    if qd_options["descriptors"] is not None:
+        kwargs["descriptors"] = name_list(qd_options["descriptors"])
+    if qd_options["cells"] is not None:
+        kwargs["cells"] = int_list(qd_options["cells"], "--cells")
+    try:
+        params = MapElitesParams(flip=options["flip"], orientation_flip=options["orientation_flip"], **kwargs)
+        draw = EvolutionParams(method="final", few_points_base=options["few_points_base"],
+                               few_points_spread=options["few_points_spread"])
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    weights = io.load_weights(weights_spec or "final")
+    run = map_elites_run(seed, params=params, draw=draw, weights=weights,
+                         standardisation=io.load_standardisation(standardisation))
+    result = run.result
+    if not len(result.elites):
+        raise UsageError("the archive holds no valid vase (every one exceeded the maximum radius)")
+    record = {**run.record, "standardisation": _standardisation_source(standardisation), "output": output.name,
+              "plot": plot.name if plot else None}
+    record_path = run_record_path(output)
+    image = None if plot is None else archive_heatmap(
+        result, title=f"MAP-Elites seed {seed}: best fitness per cell ({len(result.elites)}/{result.cells} cells)")
+    with io.atomic_path(record_path) as tmp_record:
+        io.write_json(tmp_record, record)
+        write_rows_and_picture(output, run.rows, image, plot)
+    click.echo(f"filled {len(result.elites)} of {result.cells} cells ({result.coverage:.0%}) with "
+               f"{result.evaluations} evaluations in {run.seconds:.2f} s: best fitness {result.objective[0]:.4f}; "
+               f"wrote {output} and {record_path}" + (f" and {plot}" if plot else ""))
+
+
+def _standardisation_source(path: Path | None) -> str:
+    from vaserender import io
+
+    return str(path) if path else "shipped:" + io.STANDARDISATION_FILE.name
 
 
 @click.command()

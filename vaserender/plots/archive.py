@@ -13,6 +13,7 @@ import numpy as np
 from vaserender.core.genotype import Genotypes
 from vaserender.plots.dataset import load_font
 from vaserender.core.profile import HEIGHT, profiles
+from vaserender.search.map_elites import MapElitesResult
 
 # A perceptually ordered ramp (dark blue -> teal -> yellow), interpolated linearly.
 _RAMP = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=np.float64)
@@ -75,6 +76,19 @@ def heatmap_image(
     draw.text((bx - 6, y_end + 22), "empty", fill=(120, 120, 120), font=small)
     draw.rectangle([bx + 30, y_end + 24, bx + 42, y_end + 36], fill=_EMPTY, outline="black")
     return img
+
+
+def archive_heatmap(result: MapElitesResult, *, title: str = ""):
+    """Heat map of a MAP-Elites archive's best objective per cell over its first two descriptors.
+
+    An archive over one descriptor is drawn as a single row.
+    """
+    params = result.params
+    names, ranges = params.descriptors, params.ranges
+    two = len(names) > 1
+    dims = (0, 1) if two else (0, 0)
+    return heatmap_image(result.objective_grid(dims), x_name=names[0], y_name=names[1] if two else "",
+                         x_range=ranges[0], y_range=ranges[1] if two else (0.0, 1.0), title=title)
 
 
 def contact_sheet_image(

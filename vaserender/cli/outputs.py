@@ -1,0 +1,42 @@
+"""Output checks and writes that several commands share (before any work, and all-or-nothing)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from vaserender.cli.common import UsageError
+
+
+def check_output(path: Path) -> None:
+    """Refuse an output that is a folder or not a table file, before anything runs."""
+    if path.exists() and path.is_dir():
+        raise UsageError(f"{path}: is a folder; give a file name")
+    if path.suffix not in (".jsonl", ".json", ".parquet", ".ndjson"):
+        raise UsageError(f"{path}: output must end in .jsonl or .parquet")
+
+
+def check_png(path: Path | None, option: str, output: Path) -> None:
+    """Refuse a picture ``option`` that is not a PNG or is the table output itself."""
+    if path is None:
+        return
+    if path.suffix.lower() != ".png":
+        raise UsageError(f"{option} {path}: must end in .png")
+    if path.resolve() == output.resolve():
+        raise UsageError(f"{option} {path}: is the same file as the output")
+
+
+def run_record_path(output: Path) -> Path:
+    """``outputs/evolved.jsonl`` -> ``outputs/evolved.run.json``."""
+    return output.with_name(output.name.rsplit(".", 1)[0] + ".run.json")
+
+
+def write_rows_and_picture(output: Path, rows: list, image, picture: Path | None) -> None:
+    """Write the rows and, when there is one, the picture (a PIL image): both files appear or neither."""
+    from vaserender import io
+
+    if image is None:
+        io.write_records(output, rows)
+        return
+    with io.atomic_path(picture) as tmp:
+        image.save(tmp, format="PNG")
+        io.write_records(output, rows)

@@ -281,6 +281,13 @@ def test_bench_diversity_trade_off_keeps_every_pair_apart():
     assert average["target"]["met_invariant_at_thresholds"] == [r["threshold"] for r in rows if r["target_met_invariant"]]
 
 
+def test_bench_diversity_command_offers_the_benchmarks_baselines():
+    from vaserender.bench.diversity import BASELINES
+    from vaserender.cli import bench_diversity
+
+    assert tuple(BASELINES) == bench_diversity.BASELINES
+
+
 def test_bench_diversity_refuses_an_unknown_baseline():
     res = run("bench", "diversity", "--seeds", "1", "--baseline", "islands")
     assert res.exit_code == 2

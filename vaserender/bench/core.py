@@ -1,4 +1,8 @@
-"""Benchmarks of the pure core: measures per second (batched vs one at a time) and evolution."""
+"""Benchmarks of the pure core: vases scored per second (batched vs one at a time) and evolution.
+
+Both time :func:`vaserender.core.evaluate.evaluate`, which everything that scores a vase
+goes through: profiles, the measures (once per vase) and both views' scores.
+"""
 
 from __future__ import annotations
 
@@ -6,25 +10,29 @@ import time
 
 import numpy as np
 
+from vaserender.core.evaluate import evaluate
 from vaserender.core.genotype import sample
-from vaserender.core.measures import measures
+from vaserender.core.scores import FINAL
+from vaserender.io import load_standardisation
+from vaserender.search.ga import EvolutionParams, evolve
 
 
 def bench_measures(*, count: int = 100_000, loop_count: int = 2_000, seed: int = 0) -> dict:
-    """Vases per second for all measures, batched over ``count`` vs a per-vase loop over ``loop_count``."""
+    """Vases per second scored under table B, batched over ``count`` vs a per-vase loop over ``loop_count``."""
+    table = load_standardisation()
     g = sample(np.random.default_rng(seed), count)
     start = time.perf_counter()
-    batched = measures(g)
+    batched = evaluate(g, weights=FINAL, standardisation=table)
     batch_seconds = time.perf_counter() - start
 
     subset = g[:loop_count]
     start = time.perf_counter()
-    looped = [measures(subset[i]) for i in range(len(subset))]
+    looped = [evaluate(subset[i], weights=FINAL, standardisation=table) for i in range(len(subset))]
     loop_seconds = time.perf_counter() - start
     # The loop must compute the same numbers, or the comparison means nothing.
     worst = max(
-        float(np.max(np.abs(np.concatenate([row[k] for row in looped]) - batched[k][:loop_count])))
-        for k in batched
+        float(np.max(np.abs(np.concatenate([row.upright.raw[k] for row in looped]) - batched.upright.raw[k][:loop_count])))
+        for k in batched.upright.raw
     )
     batch_rate = count / batch_seconds
     loop_rate = loop_count / loop_seconds
@@ -43,10 +51,6 @@ def bench_measures(*, count: int = 100_000, loop_count: int = 2_000, seed: int =
 
 def bench_evolve(*, generations: int = 100, seed: int = 0, repeats: int = 3) -> dict:
     """Seconds for a final-method run of ``generations`` generations (best of ``repeats``)."""
-    from vaserender.search.ga import EvolutionParams, evolve
-    from vaserender.io import load_standardisation
-    from vaserender.core.scores import FINAL
-
     table = load_standardisation()
     params = EvolutionParams(method="final", generations=generations)
     times = []

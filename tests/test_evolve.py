@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from vaserender import io
+from vaserender.core.evaluate import evaluate
 from vaserender.search.ga import EvolutionParams, crossover, evolve, mutate, select
 from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, Genotypes, sample
 from vaserender.core.profile import profiles
@@ -35,6 +36,7 @@ def test_evolution_improves_and_sorts(method, weights):
     assert np.all(np.diff(r.fitness) <= 0)  # best first
     assert r.evaluations >= 20 + 40 * 60
     assert (profiles(r.population).max_radius <= 2).all()  # the -40 penalty weeds out wide vases
+    assert np.array_equal(r.fitness, r.evaluation.fitness(method))  # each vase keeps the record it was scored with
 
 
 def test_final_method_draws_few_points_weight_per_run():
@@ -47,19 +49,47 @@ def test_final_method_draws_few_points_weight_per_run():
     assert w.get("few_points") == 0.1
 
 
-def test_final_method_orientation_correction_favours_positive_orientation_scores():
-    from vaserender.core.evaluate import assess
+def test_final_method_turns_nearly_every_vase_right_way_up():
+    """SPEC §6: over 10 seeds of 100 generations, at most 15 % of the final vases have O < 0."""
+    negative, best_upright = 0, 0
+    for seed in range(10):
+        r = evolve(np.random.default_rng(seed), params=EvolutionParams(method="final"), weights=FINAL,
+                   standardisation=TABLE)
+        o = r.evaluation.upright.orientation
+        negative += int((o < 0).sum())
+        best_upright += bool(o[0] >= 0)
+    assert negative <= 0.15 * 10 * 20
+    assert best_upright >= 9
 
-    def upright_share(flip_probability):
-        shares = []
-        for seed in range(6):
-            params = EvolutionParams(method="final", generations=30, orientation_flip=flip_probability)
-            r = evolve(np.random.default_rng(seed), params=params, weights=FINAL, standardisation=TABLE)
-            shares.append((assess(r.population, weights=r.weights, standardisation=TABLE).orientation > 0).mean())
-        return float(np.mean(shares))
 
-    corrected, uncorrected = upright_share(0.5), upright_share(0.0)
-    assert corrected > 0.58 and corrected - uncorrected > 0.05
+def test_final_method_turns_over_parents_too():
+    """Parents with O < 0 that rejoin the pool are turned over, not only the new children."""
+    good = evolve(np.random.default_rng(4), params=EvolutionParams(method="final", generations=30),
+                  weights=FINAL, standardisation=TABLE).population
+    upside_down = good.flip()
+    before = evaluate(upside_down, weights=FINAL, standardisation=TABLE)
+    assert (before.upright.orientation < 0).mean() > 0.5
+    params = EvolutionParams(method="final", generations=1, flip=0.0, orientation_flip=1.0, few_points_spread=0.0)
+    r = evolve(np.random.default_rng(0), params=params, weights=FINAL, standardisation=TABLE, initial=upside_down)
+    up, down = r.evaluation.upright.orientation, r.evaluation.inverted.orientation
+    assert ((up >= 0) | (down < 0)).all()  # every pool member with O < 0 was turned
+    kept = {gid for gid in r.population.ids()}
+    returned = [gid for gid, o in zip(good.ids(), before.upright.orientation) if o < 0 and gid in kept]
+    assert returned  # parents came back, turned right way up, keeping their records
+
+
+def test_turned_vases_keep_their_style_score_and_the_first_method_turns_none():
+    def drift(method, weights):
+        params = EvolutionParams(method=method, generations=20, orientation_flip=1.0)
+        r = evolve(np.random.default_rng(2), params=params, weights=weights, standardisation=TABLE)
+        fresh = evaluate(r.population, weights=r.weights, standardisation=TABLE)
+        return float(np.abs(fresh.upright.style - r.evaluation.upright.style).max())
+
+    # The final method's turned vases keep the style score of the vase they were scored as,
+    # which differs from measuring the turned genotype afresh (SPEC §4); the first method
+    # leaves orientation to mutation, so every record is the vase as stored.
+    assert drift("final", FINAL) > 1e-6
+    assert drift("first", FIRST) < 1e-9
 
 
 def test_crossover_splices_low_and_high_genes():

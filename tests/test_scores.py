@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from vaserender import io
-from vaserender.core.evaluate import assess
+from vaserender.core.evaluate import Evaluation, evaluate
 from vaserender.core.genotype import sample
-from vaserender.core.measures import MEASURE_NAMES, measures
+from vaserender.core.measures import MEASURE_NAMES, ORIENTATION_MEASURES, STYLE_MEASURES, measures
+from vaserender.core.profile import profiles
 from vaserender.core.scores import FINAL, FIRST, Weights, WeightsError, constrained, orientation_score, style_score
 
 from conftest import make
@@ -70,9 +71,75 @@ def test_radius_constraint():
 
 def test_preferred_orientation_follows_orientation_scores():
     table = io.load_standardisation()
-    # A vase whose rim flares and whose mass sits high is preferred upright; flipped, inverted.
+    # A vase whose rim flares and whose mass sits high is preferred upright; turned over, inverted.
     g = make([0.0, -0.5, 0.0, 1.0, 1.8])
-    up = assess(g, weights=FINAL, standardisation=table)
-    down = assess(g.flip(), weights=FINAL, standardisation=table)
+    up = evaluate(g, weights=FINAL, standardisation=table)
+    down = up.turned(np.array([True]))
     assert up.prefers_upright[0] and not down.prefers_upright[0]
-    assert up.orientation[0] == pytest.approx(down.orientation_inverted[0])
+    assert up.upright.orientation[0] > 0 > up.inverted.orientation[0]
+    assert down.upright.orientation[0] == up.inverted.orientation[0]
+    assert [r["preferred_orientation"] for r in up.records(["a"]) + down.records(["a"])] == ["upright", "inverted"]
+
+
+@pytest.fixture(scope="module")
+def scored():
+    """Random vases, about a third of them with breaks, under table B."""
+    g = sample(np.random.default_rng(21), 400)
+    assert (g.breaks != 0).any(axis=1).mean() > 0.2
+    return g, evaluate(g, weights=FINAL, standardisation=io.load_standardisation())
+
+
+def test_both_views_share_one_record(scored):
+    _, e = scored
+    for k in STYLE_MEASURES:
+        assert np.array_equal(e.inverted.raw[k], e.upright.raw[k]), k
+    for k in ORIENTATION_MEASURES:
+        assert np.array_equal(e.inverted.raw[k], -e.upright.raw[k]), k
+    assert np.array_equal(e.inverted.style, e.upright.style)
+    assert (e.upright.orientation != e.inverted.orientation).any()
+    # The upright view is the vase measured as stored, once.
+    raw = measures(scored[0])
+    assert all(np.allclose(e.upright.raw[k], raw[k]) for k in MEASURE_NAMES)
+
+
+def test_fitness_of_each_method_and_the_radius_limit(scored):
+    _, e = scored
+    wide = e.max_radius > 2
+    assert wide.any() and not wide.all()
+    first, final, birkhoff = (e.fitness(m) for m in ("first", "final", "birkhoff"))
+    assert (first[wide] == -40).all() and (final[wide] == -40).all() and (birkhoff[wide] == -40).all()
+    assert np.allclose(first[~wide], (e.upright.style + e.upright.orientation)[~wide])
+    assert np.array_equal(final[~wide], e.upright.style[~wide])
+    assert np.array_equal(birkhoff[~wide], e.upright.raw["birkhoff_modified"][~wide])
+    with pytest.raises(ValueError, match="method must be one of"):
+        e.fitness("best")
+
+
+def test_a_turned_record_swaps_its_views_and_mirrors_its_profile(scored):
+    g, e = scored
+    which = np.arange(len(g)) % 3 == 0
+    t = e.turned(which)
+    assert np.array_equal(t.upright.orientation[which], e.inverted.orientation[which])
+    assert np.array_equal(t.inverted.orientation[which], e.upright.orientation[which])
+    assert np.array_equal(t.upright.orientation[~which], e.upright.orientation[~which])
+    assert np.array_equal(t.upright.style, e.upright.style) and np.array_equal(t.fitness("final"), e.fitness("final"))
+    flipped = profiles(g[which].flip())
+    assert np.allclose(t.profiles.radius[which], flipped.radius) and np.allclose(t.profiles.height[which], flipped.height)
+    assert np.array_equal(t.profiles.radius[~which], e.profiles.radius[~which])
+    assert np.array_equal(t.turned(which).upright.orientation, e.upright.orientation)
+
+
+def test_rows_and_concatenation_keep_each_vase_with_its_record(scored):
+    g, e = scored
+    order = np.array([5, 2, 9])
+    parts = Evaluation.concatenate([e[order], e[10:12]])
+    assert len(parts) == 5
+    want = np.r_[order, 10, 11]
+    assert np.array_equal(parts.upright.style, e.upright.style[want])
+    assert np.array_equal(parts.inverted.raw["balance"], e.inverted.raw["balance"][want])
+    assert np.array_equal(parts.profiles.radius, e.profiles.radius[want])
+    rows = e[order].records(["a", "b", "c"])
+    assert [r["id"] for r in rows] == ["a", "b", "c"]
+    assert rows[1]["style_score"] == e.upright.style[2]
+    assert rows[1]["orientation_score_inverted"] == e.inverted.orientation[2]
+    assert rows[1]["exceeds_max_radius"] == bool(e.max_radius[2] > 2)

@@ -44,7 +44,9 @@ def test_sample_measure_evolve_round_trip(tmp_path):
     mrows = lines(m)
     assert [r["id"] for r in mrows] == [r["id"] for r in rows]
     assert set(mrows[0]["measures"]) >= {"birkhoff_modified", "centre_of_mass", "n_points"}
-    assert mrows[0]["preferred_orientation"] in ("upright", "inverted")
+    for r in mrows:  # one record, two views: the preferred one is the higher orientation score
+        better = "upright" if r["orientation_score"] >= r["orientation_score_inverted"] else "inverted"
+        assert r["preferred_orientation"] == better
     assert {"style_score", "orientation_score", "standardised"} <= set(mrows[0])
 
     e = tmp_path / "e.jsonl"
@@ -53,6 +55,8 @@ def test_sample_measure_evolve_round_trip(tmp_path):
     erows = lines(e)
     assert len(erows) == 20 and [r["rank"] for r in erows] == list(range(20))
     assert all(a["fitness"] >= b["fitness"] for a, b in zip(erows, erows[1:]))
+    # The rows are the records the run scored (a vase turned after scoring keeps its style score).
+    assert all(r["fitness"] == r["style_score"] and r["source"] == "evolved" for r in erows)
     record = json.loads((tmp_path / "e.run.json").read_text())
     assert record["seed"] == 3 and record["method"] == "final"
     assert len(record["history"]["best"]) == 11 and "numpy" in record["software"]
@@ -119,3 +123,38 @@ def test_outputs_are_ordinary_readable_files(tmp_path):
     finally:
         os.umask(old)
     assert stat.S_IMODE(out.stat().st_mode) == 0o644
+
+
+def test_sample_spanning_picks_viable_vases_spread_over_the_measures(tmp_path):
+    import numpy as np
+
+    from vaserender import io
+    from vaserender.core.evaluate import evaluate
+    from vaserender.core.genotype import from_records
+    from vaserender.core.scores import FINAL
+
+    out = tmp_path / "control.jsonl"
+    assert run("sample", "-n", 8, "--seed", 3, "--spanning", "-o", out).exit_code == 0
+    rows = lines(out)
+    assert len(rows) == 8 and {r["source"] for r in rows} == {"control"}
+    picked = evaluate(from_records(rows), weights=FINAL, standardisation=io.load_standardisation())
+    assert not picked.exceeds_max_radius.any()
+    plain = tmp_path / "random.jsonl"
+    run("sample", "-n", 8, "--seed", 3, "-o", plain)
+    random = evaluate(from_records(lines(plain)), weights=FINAL, standardisation=io.load_standardisation())
+
+    def spread(e):
+        return float(np.mean([np.std(e.upright.standardised[k]) for k in FINAL.values]))
+
+    assert spread(picked) > spread(random)
+
+
+def test_spanning_indices_start_central_then_take_the_farthest():
+    import numpy as np
+
+    from vaserender.search.spanning import spanning_indices
+
+    points = np.array([[0.0], [4.0], [5.0], [6.0], [10.0], [9.0]])
+    assert spanning_indices(points, 4).tolist() == [3, 0, 4, 1]  # mean 5.67: 6, then 0, 10, 4
+    with pytest.raises(ValueError, match="count must be in 1..6"):
+        spanning_indices(points, 7)

@@ -130,6 +130,11 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
     descriptors, cell, fitness, measures) best first; pick a set from it with
     `vaserender select`.
 
+    Each vase is measured once and keeps that record. The final method turns
+    over every vase of the pool whose orientation score is negative with
+    probability --orientation-flip after scoring (parents included); a turned
+    vase keeps its style score. The first method leaves orientation to mutation.
+
     \b
     Example:
       vaserender evolve --method final --weights final --generations 100 --seed 7 -o outputs/evolved.jsonl

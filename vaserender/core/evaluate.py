@@ -120,7 +120,7 @@ class Evaluation:
         )
 
     def records(self, ids: Sequence[str]) -> list[dict]:
-        """One JSON-ready dict per vase, measured as stored (the upright view).
+        """One JSON-ready dict per vase: its upright view, the way up it is stored.
 
         ``orientation_score_inverted`` is the other view's orientation score; the
         preferred orientation is the view with the higher one.

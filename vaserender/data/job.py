@@ -19,6 +19,7 @@ import numpy as np
 
 from vaserender.errors import VaserenderError
 from vaserender.core.genotype import Genotypes
+from vaserender.render.output import image_name, item_seeds
 
 SOURCE_KINDS = ("random", "evolved", "birkhoff", "map-elites", "control", "file")
 SPLITS = ("train", "validation", "test")
@@ -181,22 +182,12 @@ class Item:
         return Genotypes(np.array([self.x]), np.array([self.breaks]))
 
 
-def image_name(vase_id: str, orientation: str) -> str:
-    return f"{vase_id}_{orientation}"
-
-
 def image_path(item: Item, orientation: str) -> str:
     return f"{item.split}/{image_name(item.vase_id, orientation)}.png"
 
 
 def aov_path(item: Item, orientation: str) -> str:
     return f"aov/{image_name(item.vase_id, orientation)}.exr"
-
-
-def item_seeds(job_seed: int, index: int) -> tuple[int, int]:
-    """Render seeds (upright, inverted) of item ``index``: independent of worker and order."""
-    state = np.random.SeedSequence((job_seed, index)).generate_state(2)
-    return int(state[0]), int(state[1])
 
 
 def assign_splits(n: int, splits: tuple[tuple[str, float], ...], seed: int) -> list[str]:

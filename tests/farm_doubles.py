@@ -7,39 +7,32 @@ orientation. Environment variables make chosen items misbehave:
 """
 
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from vaserender.core.profile import profiles
-
-
-@dataclass
-class Image:
-    rgba: np.ndarray
-    aovs: dict = field(default_factory=dict)
-    metadata: dict = field(default_factory=dict)
+from vaserender.render.mitsuba import RenderedImage
 
 
 def silhouette_renderer(settings):
     size = settings.size
 
-    def render(item, orientation, seed):
-        if str(item.index) == os.environ.get("VASERENDER_TEST_FAIL_ITEM"):
-            raise RuntimeError(f"item {item.index} cannot be rendered")
-        if str(item.index) == os.environ.get("VASERENDER_TEST_DIE_ITEM"):
-            mark = Path(os.environ["VASERENDER_TEST_MARKS"]) / f"died-{item.index}"
+    def render(vase, *, orientation, seed, aovs):
+        if str(vase.index) == os.environ.get("VASERENDER_TEST_FAIL_ITEM"):
+            raise RuntimeError(f"item {vase.index} cannot be rendered")
+        if str(vase.index) == os.environ.get("VASERENDER_TEST_DIE_ITEM"):
+            mark = Path(os.environ["VASERENDER_TEST_MARKS"]) / f"died-{vase.index}"
             if not mark.exists():
                 mark.write_text("x")
                 os._exit(17)
-        g = item.genotypes().flip() if orientation == "inverted" else item.genotypes()
+        g = vase.genotype.flip() if orientation == "inverted" else vase.genotype
         p = profiles(g)
         rows = np.interp(np.linspace(5, 0, size), p.height[0], p.radius[0])
         cols = np.abs(np.linspace(-3.5, 3.5, size))
         mask = (cols[None, :] <= rows[:, None]).astype(np.float32)
         rgba = np.ones((size, size, 4), np.float32)
         rgba[..., :3] -= 0.8 * mask[..., None]
-        return Image(rgba, metadata={"seed": seed, "orientation": orientation, "studio": "double"})
+        return RenderedImage(rgba=rgba, metadata={"seed": seed, "orientation": orientation, "studio": "double"})
 
     return render

@@ -28,9 +28,11 @@ import numpy as np
 
 from vaserender import io
 from vaserender.core.evaluate import assess
-from vaserender.data.farm import SIDECAR_DIR, sha256_file
+from vaserender.data.farm import SIDECAR_DIR
 from vaserender.core.genotype import Genotypes
-from vaserender.data.job import ORIENTATIONS, SPLITS, Expansion, Item, JobError, JobSpec, aov_path, image_name, image_path, source_seed
+from vaserender.data.job import ORIENTATIONS, SPLITS, Expansion, Item, JobError, JobSpec, aov_path, image_path, source_seed
+from vaserender.render.output import image_name
+from vaserender.render.pipeline import sha256_file
 
 MANIFEST = "checksums.sha256"
 BOOKKEEPING = {MANIFEST, "ledger.jsonl", "failed.jsonl", "job.log", SIDECAR_DIR}

@@ -9,7 +9,6 @@ servers) or a Dask distributed cluster (``tcp://host:port``).
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import json
 import os
@@ -23,17 +22,20 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
 from vaserender.io import write_json
-from vaserender.data.job import ORIENTATIONS, Item, aov_path, image_path
+from vaserender.data.job import Item
+from vaserender.render.pipeline import RenderFunction, Vase, render_to_files, renderer_function
 
 SIDECAR_DIR = "items"
+#: Folder of the EXRs in a dataset (the PNGs go in their split's folder).
+AOV_DIR = "aov"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RenderSettings:
     """What a worker needs to build its renderer; the same for every item of a job.
 
-    ``renderer`` is the import path of a factory ``f(settings) -> render(item, orientation,
-    seed) -> image`` (default: the Mitsuba studio renderer).
+    ``renderer`` is the import path of a factory ``f(settings) ->``
+    :class:`~vaserender.render.pipeline.RenderFunction` (default: the Mitsuba studio renderer).
     """
 
     studio: str
@@ -45,30 +47,15 @@ class RenderSettings:
     renderer: str = "vaserender.data.farm:studio_renderer"
 
 
-def studio_renderer(settings: RenderSettings) -> Callable[[Item, str, int], Any]:
+def studio_renderer(settings: RenderSettings) -> RenderFunction:
     """The real renderer: a long-lived :class:`vaserender.render.mitsuba.Renderer`."""
     from vaserender.render.mitsuba import Renderer
     from vaserender.render.studio import load_quality, load_studio
 
-    renderer = Renderer(
+    return renderer_function(Renderer(
         load_studio(settings.studio), load_quality(settings.quality), size=settings.size,
         threads=settings.threads or None,
-    )
-
-    def render(item: Item, orientation: str, seed: int):
-        image = renderer.render(item.genotypes(), 0, orientation=orientation, seed=seed, aovs=settings.exr)
-        image.metadata.update(vase_id=item.vase_id, item=item.index, source=item.source, split=item.split)
-        return image
-
-    return render
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    ))
 
 
 def sidecar_path(root: Path, index: int) -> Path:
@@ -83,7 +70,7 @@ class Worker:
         self._render = None
         self._items = 0
 
-    def _renderer(self):
+    def _renderer(self) -> RenderFunction:
         if self._render is None or (self.settings.recycle_after and self._items >= self.settings.recycle_after):
             module, attr = self.settings.renderer.split(":")
             self._render = None  # free the old scene before building the new one
@@ -94,38 +81,27 @@ class Worker:
     def run(self, item: Item, root: str) -> dict[str, Any]:
         """Render both orientations of ``item`` into ``root``; returns the sidecar and timings.
 
-        The upright image's files are written on a background thread while the
-        inverted one renders; the sidecar is written once every file is on disk.
+        The images go through :func:`~vaserender.render.pipeline.render_to_files` (the
+        upright image is written while the inverted one renders); the sidecar is written
+        once every file is on disk. An image that fails fails the item.
         """
-        from concurrent.futures import ThreadPoolExecutor
-
         base = Path(root)
         render = self._renderer()
+        vase = Vase(index=item.index, vase_id=item.vase_id, genotype=item.genotypes(), seeds=item.seeds,
+                    folder=item.split)
         start = time.perf_counter()
-        with ThreadPoolExecutor(max_workers=1) as writer:
-            pending = []
-            for orientation, seed in zip(ORIENTATIONS, item.seeds):
-                image = render(item, orientation, seed)
-                pending.append(writer.submit(self._write, base, item, orientation, image))
-            files = {name: digest for f in pending for name, digest in f.result().items()}
+        outcomes = list(render_to_files(render, [vase], base, exr=self.settings.exr, exr_folder=AOV_DIR))
         seconds = time.perf_counter() - start
+        for outcome in outcomes:
+            if outcome.error is not None:
+                raise outcome.error
+        files = {f.path: f.sha256 for outcome in outcomes for f in outcome.files}
+        if sorted(files) != sorted(item.files(exr=self.settings.exr)):
+            raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {item.files(exr=self.settings.exr)}")
         sidecar = {"index": item.index, "vase_id": item.vase_id, "files": files}
         write_json(sidecar_path(base, item.index), sidecar)
         self._items += 1
         return {**sidecar, "render_seconds": seconds, "worker": os.getpid()}
-
-    def _write(self, base: Path, item: Item, orientation: str, image: Any) -> dict[str, str]:
-        """Write one image's PNG (and EXR); returns ``{relative path: sha256}``."""
-        from vaserender.render.images import write_exr, write_png
-
-        png = image_path(item, orientation)
-        write_png(base / png, image)
-        files = {png: sha256_file(base / png)}
-        if self.settings.exr:
-            exr = aov_path(item, orientation)
-            write_exr(base / exr, image)
-            files[exr] = sha256_file(base / exr)
-        return files
 
 
 # ----------------------------------------------------------------- executors
@@ -245,7 +221,7 @@ class DaskExecutor:
 # ----------------------------------------------------------------- driver
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class FarmReport:
     done: list[dict[str, Any]]
     failed: list[dict[str, Any]]
@@ -317,7 +293,7 @@ def run_items(
                     failure(item, "the worker process died")
             inflight.clear()
             executor.restart()
-    return FarmReport(done, failed, time.perf_counter() - start)
+    return FarmReport(done=done, failed=failed, wall_seconds=time.perf_counter() - start)
 
 
 def append_line(path: Path, record: dict[str, Any]) -> None:

@@ -38,7 +38,7 @@ def png_text(metadata: Mapping[str, Any]) -> dict[str, str]:
     """The PNG text chunks of an image: one per top-level key, plus the whole as JSON."""
     meta = to_jsonable(dict(metadata))
     chunks = {"vaserender": json.dumps(meta, sort_keys=True)}
-    for key in ("studio", "quality", "seed", "orientation", "genotype_id"):
+    for key in ("vase_id", "studio", "quality", "seed", "orientation", "genotype_id"):
         if key in meta:
             chunks[key] = str(meta[key])
     if "settings" in meta:

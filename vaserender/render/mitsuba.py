@@ -31,7 +31,7 @@ import contextlib
 import math
 import os
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterator
 
 import numpy as np
@@ -149,13 +149,15 @@ def kernel_log() -> Iterator[list[dict[str, Any]]]:
 # --------------------------------------------------------------------------- data
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class RenderedImage:
     """One rendered image.
 
     Attributes:
         rgba: ``(h, w, 4)`` float32, linear RGB after exposure, composited as the
             studio asks, and straight (not premultiplied) alpha (1 for ``opaque`` studios).
+        alpha: True when the alpha channel is the vase's coverage and belongs in the
+            picture file (``object`` studios); False for an opaque picture.
         aovs: when asked: ``mask`` (h, w) coverage of the vase in [0, 1], ``depth``
             (h, w) distance along the ray (0 off the vase), ``normal`` (h, w, 3) world
             shading normals, ``albedo`` (h, w, 3).
@@ -163,6 +165,7 @@ class RenderedImage:
     """
 
     rgba: np.ndarray
+    alpha: bool = False
     aovs: dict[str, np.ndarray] = field(default_factory=dict)
     metadata: dict[str, Any] = field(default_factory=dict)
 
@@ -195,7 +198,7 @@ def tone_mapped(rgba: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- geometry
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MeshArrays:
     """Triangle mesh arrays in model units: vertices (V, 3), normals (V, 3), faces (F, 3)."""
 
@@ -206,9 +209,9 @@ class MeshArrays:
     @staticmethod
     def from_trimesh(mesh: Any) -> "MeshArrays":
         return MeshArrays(
-            np.ascontiguousarray(mesh.vertices, dtype=np.float32),
-            np.ascontiguousarray(mesh.vertex_normals, dtype=np.float32),
-            np.ascontiguousarray(mesh.faces, dtype=np.uint32),
+            vertices=np.ascontiguousarray(mesh.vertices, dtype=np.float32),
+            normals=np.ascontiguousarray(mesh.vertex_normals, dtype=np.float32),
+            faces=np.ascontiguousarray(mesh.faces, dtype=np.uint32),
         )
 
 
@@ -257,7 +260,7 @@ def cyclorama(distance: float, radius: float, extent: float, azimuth_deg: float,
     rot = np.array([[math.cos(phi), -math.sin(phi), 0], [math.sin(phi), math.cos(phi), 0], [0, 0, 1]])
     v = v.reshape(-1, 3) @ rot.T
     nrm = nrm.reshape(-1, 3) @ rot.T
-    return MeshArrays(v.astype(np.float32), nrm.astype(np.float32), faces.astype(np.uint32))
+    return MeshArrays(vertices=v.astype(np.float32), normals=nrm.astype(np.float32), faces=faces.astype(np.uint32))
 
 
 def camera_origin(studio: Studio) -> tuple[np.ndarray, np.ndarray]:
@@ -545,10 +548,9 @@ class Renderer:
             segments=self.quality.segments, subdivisions=self.quality.subdivisions,
         )
         image = self.render_arrays(arrays, seed=seed, aovs=aovs)
-        image.metadata.update(orientation=orientation, genotype_id=genotypes[index].ids()[0],
-                              genotype={"x": genotypes.x[index].tolist(),
-                                        "breaks": genotypes.breaks[index].tolist()})
-        return image
+        vase = {"orientation": orientation, "genotype_id": genotypes[index].ids()[0],
+                "genotype": {"x": genotypes.x[index].tolist(), "breaks": genotypes.breaks[index].tolist()}}
+        return replace(image, metadata={**image.metadata, **vase})
 
     def render_arrays(self, arrays: MeshArrays, *, seed: int = 0, aovs: bool = False) -> RenderedImage:
         """Render any mesh (model units, base on z = 0) in this studio."""
@@ -607,18 +609,18 @@ class Renderer:
         else:
             rgba[..., :3] = rgb
             rgba[..., 3] = 1.0
-        result = RenderedImage(rgba, metadata=self._metadata(seed))
+        channels: dict[str, np.ndarray] = {}
         if aovs:
             mask = aux[..., 3]
             a = np.maximum(mask, 1e-6)[..., None]
             covered = (mask > 0)[..., None]
-            result.aovs = {
+            channels = {
                 "mask": mask.copy(),
                 "depth": np.where(mask > 0, aux[..., 4] / a[..., 0], 0.0).astype(np.float32),
                 "normal": np.where(covered, aux[..., 5:8] / a, 0.0).astype(np.float32),
                 "albedo": np.where(covered, aux[..., 8:11] / a, 0.0).astype(np.float32),
             }
-        return result
+        return RenderedImage(rgba=rgba, alpha=st.alpha == "object", aovs=channels, metadata=self._metadata(seed))
 
     def close(self) -> None:
         """Release the denoiser; the scenes go with the object."""

@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from vaserender.bench.cycles import blender_camera, mitsuba_look_at
-from vaserender.bench.render import Reference
+from vaserender.bench.metrics import Reference
 from vaserender.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,7 +27,7 @@ def test_reference_noise_estimate_recovers_known_noise():
     sigma = 0.01  # per half, in linear units
     halves = clean + rng.normal(0.0, sigma, clean.shape).astype(np.float32)
     halves[..., 3] = 1.0  # opaque
-    ref = Reference(halves)
+    ref = Reference(halves=halves)
     from vaserender.render.mitsuba import tone_mapped
 
     probe = np.ones((2, 1, 4))

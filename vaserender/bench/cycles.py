@@ -25,6 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from vaserender.bench.metrics import Reference, psnr_db, reference_mse
 from vaserender.core.genotype import Genotypes
 from vaserender.render.studio import Quality, Studio
 
@@ -156,8 +157,6 @@ def compare(
     The reference is two halves of ``reference_spp / 2`` samples with different seeds,
     so its own noise can be taken out as in the Mitsuba references.
     """
-    from vaserender.bench.render import Reference, _db, _mse
-
     version = check_python(python)
     with tempfile.TemporaryDirectory(prefix="vaserender-cycles-") as tmp:
         out = Path(tmp)
@@ -172,26 +171,26 @@ def compare(
             rgb = np.load(out / f"{label}_{i}.npy")
             return np.concatenate([rgb * np.float32(2.0 ** studio.exposure), np.ones_like(rgb[..., :1])], axis=-1)
 
-        refs = [Reference(np.stack([image("reference_0", i), image("reference_1", i)])) for i in range(len(genotypes))]
+        refs = [Reference(halves=np.stack([image("reference_0", i), image("reference_1", i)])) for i in range(len(genotypes))]
         report: dict[str, Any] = {
             "blender": version, "size": size, "threads": threads, "vases": len(genotypes),
             "mesh": {"segments": quality.segments, "subdivisions": quality.subdivisions},
             "max_bounces": max_bounces,
-            "reference": {"spp": reference_spp, "noise_psnr_db": [_db(r.noise_mse) for r in refs],
+            "reference": {"spp": reference_spp, "noise_psnr_db": [psnr_db(r.noise_mse) for r in refs],
                           "seconds": [round(a + b, 1) for a, b in zip(result["runs"]["reference_0"]["seconds"],
                                                                       result["runs"]["reference_1"]["seconds"])]},
             "runs": {},
         }
         for label, spp, oidn, dq in runs:
             seconds = result["runs"][label]["seconds"]
-            mse = [_mse(image(label, i), refs[i]) for i in range(len(genotypes))]
+            mse = [reference_mse(image(label, i), refs[i]) for i in range(len(genotypes))]
             steady = seconds[1:] or seconds
             report["runs"][label] = {
                 "samples": spp, "denoise": f"OIDN {dq.lower()}" if oidn else "none",
                 "first_image_s": round(seconds[0], 4),
                 "s_per_image": round(float(np.mean(steady)), 4),
-                "psnr_mean_db": _db(float(np.mean(mse))),
-                "psnr_noise_free_mean_db": _db(float(np.mean([m - r.noise_mse for m, r in zip(mse, refs)]))),
+                "psnr_mean_db": psnr_db(float(np.mean(mse))),
+                "psnr_noise_free_mean_db": psnr_db(float(np.mean([m - r.noise_mse for m, r in zip(mse, refs)]))),
             }
     return report
 

@@ -20,7 +20,6 @@ Measured (never asserted by a test; ``vaserender bench render`` prints the JSON)
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import platform
 import statistics
@@ -31,8 +30,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from vaserender.bench import cycles
+from vaserender.bench.metrics import Reference, psnr_db, reference_mse
 from vaserender.core.genotype import Genotypes, sample
-from vaserender.render.images import write_png
+from vaserender.render.pipeline import RenderFunction, Vase, job_vases, render_to_files, renderer_function
 from vaserender.render.studio import Quality, Studio, load_quality, load_studio
 
 #: (label, overrides of the standard preset) tried when ``candidates`` is on.
@@ -90,27 +91,6 @@ REFERENCE_SEGMENTS = 192
 REFERENCE_SUBDIVISIONS = 6
 
 
-@dataclasses.dataclass(frozen=True)
-class Reference:
-    """A converged image and how noisy it still is.
-
-    ``halves``: ``(2, h, w, 4)`` linear means of the even and of the odd passes.
-    ``image`` is their mean; ``noise_mse`` estimates the tone-mapped mean squared
-    error of ``image`` against the noise-free image: the two halves are independent,
-    each twice as noisy as the whole, so ``MSE(half0, half1) = 4 * noise_mse``.
-    """
-
-    halves: np.ndarray
-
-    @property
-    def image(self) -> np.ndarray:
-        return self.halves.mean(axis=0, dtype=np.float64).astype(np.float32)
-
-    @property
-    def noise_mse(self) -> float:
-        return _tone_mapped_mse(self.halves[0], self.halves[1]) / 4.0
-
-
 def check_reference_spp(spp: int, pass_spp: int = 64) -> None:
     """Raise ``ValueError`` unless ``spp`` splits into two equal halves of passes of ``pass_spp``."""
     if spp < 2 * pass_spp or spp % (2 * pass_spp):
@@ -141,7 +121,7 @@ def reference_image(
                         versions["mitsuba"], versions["drjit"], "halves" if studio.shaded else "halves-coverage"])
         cached = Path(cache_dir) / f"{key}.npy"
         if cached.is_file():
-            return Reference(np.load(cached))
+            return Reference(halves=np.load(cached))
     passes = spp // pass_spp
     # aov_spp too: a flat studio's image is its coverage pass.
     quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
@@ -161,22 +141,7 @@ def reference_image(
         with atomic_path(cached) as tmp:
             with open(tmp, "wb") as f:
                 np.save(f, halves)
-    return Reference(halves)
-
-
-def _tone_mapped_mse(a: np.ndarray, b: np.ndarray) -> float:
-    """Mean squared difference of two ``(h, w, 4)`` linear images once tone-mapped."""
-    from vaserender.render.mitsuba import tone_mapped
-
-    return float(np.mean((tone_mapped(a).astype(np.float64) - tone_mapped(b)) ** 2))
-
-
-def _mse(rgba: np.ndarray, ref: Reference) -> float:
-    return _tone_mapped_mse(rgba, ref.image)
-
-
-def _db(mse: float) -> float:
-    return round(10.0 * math.log10(1.0 / mse), 2) if mse > 0 else float("inf")
+    return Reference(halves=halves)
 
 
 def _summary(first: float, blocks: Sequence[tuple[float, int]]) -> dict[str, Any]:
@@ -193,49 +158,58 @@ def _summary(first: float, blocks: Sequence[tuple[float, int]]) -> dict[str, Any
 
 
 class _Recipe:
-    """One recipe timed like a farm worker: images rendered back to back, each PNG
-    written on a background thread while the next image renders (as ``vaserender
-    render`` and the farm's workers do), a block's time running until its last file
-    is on disk."""
+    """One recipe timed like a farm worker: its images go through
+    :func:`~vaserender.render.pipeline.render_to_files` (each PNG written on a
+    background thread while the next image renders, as ``vaserender render`` and the
+    farm's workers do), a block's time running until its last file is on disk."""
 
-    def __init__(self, name: str, render: Callable[[int], Any], out_dir: Path,
+    def __init__(self, name: str, render: RenderFunction, vases: Sequence[Vase], out_dir: Path,
                  references: dict[int, Reference]):
         self.name, self._render, self._out, self._refs = name, render, out_dir, references
+        self._vases = [dataclasses.replace(v, folder=name) for v in vases]
         self.first = 0.0
         self.blocks: list[tuple[float, int]] = []
         self.mse: dict[int, float] = {}
 
     def warm_up(self, index: int) -> None:
         t = time.perf_counter()
-        self._write(index, self._render(index))
+        images = self._run([index])
         self.first = time.perf_counter() - t
+        self._score(images)
 
     def block(self, indices: Sequence[int]) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
         t = time.perf_counter()
-        with ThreadPoolExecutor(max_workers=1) as writer:
-            pending = [writer.submit(self._write, i, self._render(i)) for i in indices]
-            for f in pending:
-                f.result()
+        images = self._run(indices)
         self.blocks.append((time.perf_counter() - t, len(indices)))
+        self._score(images)
 
-    def _write(self, index: int, image: Any) -> None:
-        write_png(self._out / f"{self.name}_{index}.png", image)
-        if index in self._refs and index not in self.mse:
-            self.mse[index] = _mse(image.rgba, self._refs[index])
+    def _run(self, indices: Sequence[int]) -> dict[int, np.ndarray]:
+        """Render and write the upright images of ``indices``; the pixels of those with a reference."""
+        kept = {}
+        vases = [self._vases[i] for i in indices]
+        for outcome in render_to_files(self._render, vases, self._out, orientations=("upright",)):
+            if outcome.error is not None:
+                raise outcome.error
+            i = outcome.vase.index
+            if i in self._refs and i not in self.mse:
+                kept[i] = outcome.image.rgba
+        return kept
+
+    def _score(self, images: dict[int, np.ndarray]) -> None:
+        for i, rgba in images.items():
+            self.mse[i] = reference_mse(rgba, self._refs[i])
 
     def report(self, settings: dict[str, Any]) -> dict[str, Any]:
         """Timings, and PSNR against the references: as measured, and with the reference's
         own noise taken out (``MSE - noise_mse``: what the PSNR against a noise-free
         image would be; inf when the image is indistinguishable from the reference)."""
         done = sorted(self.mse)
-        scores = [_db(self.mse[i]) for i in done]
-        corrected = [_db(self.mse[i] - self._refs[i].noise_mse) for i in done]
+        scores = [psnr_db(self.mse[i]) for i in done]
+        corrected = [psnr_db(self.mse[i] - self._refs[i].noise_mse) for i in done]
         out = {"settings": settings, **_summary(self.first, self.blocks), "psnr_db": scores,
-               "psnr_mean_db": _db(statistics.fmean(self.mse[i] for i in done)) if done else None,
+               "psnr_mean_db": psnr_db(statistics.fmean(self.mse[i] for i in done)) if done else None,
                "psnr_noise_free_db": corrected,
-               "psnr_noise_free_mean_db": _db(statistics.fmean(self.mse[i] - self._refs[i].noise_mse for i in done))
+               "psnr_noise_free_mean_db": psnr_db(statistics.fmean(self.mse[i] - self._refs[i].noise_mse for i in done))
                if done else None}
         return out
 
@@ -243,14 +217,15 @@ class _Recipe:
 NAIVE_SETTINGS = {"recipe": "mi.load_dict per image", "sampler": "independent", "spp": 64, "max_depth": 6}
 
 
-def _naive_render(studio: Studio, genotypes: Genotypes, quality: Quality, size: int) -> Callable[[int], Any]:
+def _naive_render(studio: Studio, quality: Quality, size: int) -> RenderFunction:
     from vaserender.render.mitsuba import RenderedImage, render_naive, vase_mesh
 
-    def render(i: int) -> Any:
-        arrays = vase_mesh(genotypes, i, segments=quality.segments, subdivisions=quality.subdivisions)
+    def render(vase: Vase, *, orientation: str, seed: int, aovs: bool) -> RenderedImage:
+        arrays = vase_mesh(vase.genotype, 0, orientation=orientation, segments=quality.segments,
+                           subdivisions=quality.subdivisions)
         rgba = render_naive(studio, arrays, size=size, spp=NAIVE_SETTINGS["spp"],
-                            max_depth=NAIVE_SETTINGS["max_depth"], seed=i)
-        return RenderedImage(rgba, metadata={"recipe": "naive"})
+                            max_depth=NAIVE_SETTINGS["max_depth"], seed=seed)
+        return RenderedImage(rgba=rgba, metadata={"recipe": "naive"})
 
     return render
 
@@ -266,7 +241,8 @@ def time_preset(
     renderer = Renderer(studio, quality, size=size, threads=threads)
     setup = time.perf_counter() - t0
     with renderer:
-        recipe = _Recipe(quality.name, lambda i: renderer.render(genotypes, i, seed=seed + i), out_dir, references)
+        recipe = _Recipe(quality.name, renderer_function(renderer), job_vases(genotypes.ids(), genotypes, job_seed=seed),
+                         out_dir, references)
         recipe.warm_up(0)
         recipe.block(range(1, len(genotypes)))
         return {"setup_s": round(setup, 3), **recipe.report(renderer.settings())}
@@ -274,9 +250,11 @@ def time_preset(
 
 def side_by_side(
     studio: Studio, qualities: Sequence[Quality], genotypes: Genotypes, *, size: int, threads: int | None,
-    out_dir: Path, references: dict[int, Reference], naive: bool = True,
+    out_dir: Path, references: dict[int, Reference], naive: bool = True, seed: int = 0,
 ) -> dict[str, Any]:
     """Naive recipe and presets side by side in one run, each in blocks of vases.
+
+    Vase ``i`` is rendered with the seed of item ``i`` of a job with ``seed``, in every recipe.
 
     Every recipe first renders vase 0 alone (its kernels compile: ``first_image_s``),
     then vases 1.. in two rounds of blocks. Returns ``{"naive": {...}, "<preset>": {...}}``.
@@ -285,12 +263,13 @@ def side_by_side(
 
     check_backend(threads)
     renderers = {q.name: Renderer(studio, q, size=size, threads=threads) for q in qualities}
+    vases = job_vases(genotypes.ids(), genotypes, job_seed=seed)
     recipes = {}
     if naive:  # on the standard preset's mesh
-        recipes["naive"] = _Recipe("naive", _naive_render(studio, genotypes, load_quality("standard"), size),
+        recipes["naive"] = _Recipe("naive", _naive_render(studio, load_quality("standard"), size), vases,
                                    out_dir, references)
     for name, r in renderers.items():
-        recipes[name] = _Recipe(name, lambda i, r=r: r.render(genotypes, i, seed=i), out_dir, references)
+        recipes[name] = _Recipe(name, renderer_function(r), vases, out_dir, references)
     try:
         for recipe in recipes.values():
             recipe.warm_up(0)
@@ -363,12 +342,12 @@ def run(
         report["reference"].setdefault("seconds", []).append(round(time.perf_counter() - t, 1))
         # The PSNR a noise-free image would score against this reference: the ceiling
         # of every measured PSNR below.
-        report["reference"].setdefault("noise_psnr_db", []).append(_db(refs[i].noise_mse))
+        report["reference"].setdefault("noise_psnr_db", []).append(psnr_db(refs[i].noise_mse))
     with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
         out_dir = Path(tmp)
         say(f"naive recipe and presets {', '.join(presets)}, side by side in blocks")
         timed = side_by_side(the_studio, [load_quality(name) for name in presets], genotypes, size=size,
-                             threads=threads, out_dir=out_dir, references=refs, naive=naive)
+                             threads=threads, out_dir=out_dir, references=refs, naive=naive, seed=seed)
         if naive:
             report["naive"] = timed.pop("naive")
         report["presets"] = timed
@@ -412,12 +391,10 @@ def _blender_side_by_side(
     reference_spp: int, cache_dir: Path | None, say: Callable[[str], None],
 ) -> dict[str, Any]:
     """Cycles against our presets on the same vases, size and threads, each against its own reference."""
-    from vaserender.bench import cycles as benchmark_blender
-
     standard = load_quality("standard")
     say(f"Cycles: {len(genotypes)} vases at {size} px, reference {reference_spp} spp")
-    cycles = benchmark_blender.compare(python, studio, genotypes, standard, size=size, threads=threads,
-                                       reference_spp=reference_spp)
+    theirs = cycles.compare(python, studio, genotypes, standard, size=size, threads=threads,
+                            reference_spp=reference_spp)
     refs = {}
     for i in range(len(genotypes)):
         say(f"vaserender reference {i + 1}/{len(genotypes)} at {size} px")
@@ -427,8 +404,8 @@ def _blender_side_by_side(
         for name in presets:
             ours[name] = time_preset(studio, load_quality(name), genotypes, size=size, threads=threads,
                                      out_dir=Path(tmp), references=refs)
-    return {"cycles": cycles, "vaserender": ours, "reference_spp": 4096,
-            "lead": benchmark_blender.lead(ours, cycles["runs"])}
+    return {"cycles": theirs, "vaserender": ours, "reference_spp": 4096,
+            "lead": cycles.lead(ours, theirs["runs"])}
 
 
-__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "Reference", "check_reference_spp", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]
+__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "check_reference_spp", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]

@@ -302,12 +302,110 @@ def test_scene_lists_lights_in_studio_order_every_time():
 def test_plain_backdrop_edges_are_denoised_with_the_picture():
     """On an opaque plain backdrop the picture is denoised whole: compositing the
     backdrop after denoising left the 1-spp silhouette aliased (24-25 dB here)."""
-    from vaserender.bench.render import _db, _mse, reference_image
+    from vaserender.bench.metrics import psnr_db, reference_mse
+    from vaserender.bench.render import reference_image
     from vaserender.render.mitsuba import Renderer
 
     studio = load_studio("thesis")
     vases = sample(np.random.default_rng(5), 2)
     refs = [reference_image(studio, vases, i, size=64, spp=1024, threads=2) for i in range(2)]
     with Renderer(studio, load_quality("standard"), size=64, threads=2) as r:
-        scores = [_db(_mse(r.render(vases, i, seed=i).rgba, refs[i]) - refs[i].noise_mse) for i in range(2)]
+        scores = [psnr_db(reference_mse(r.render(vases, i, seed=i).rgba, refs[i]) - refs[i].noise_mse) for i in range(2)]
     assert min(scores) > 28.0, scores
+
+
+# --------------------------------------------------------------------------- seeds, names, one render path
+
+
+def test_item_seeds_and_names_are_frozen():
+    """The farm's scheme, frozen: changing it would change the pixels of every existing dataset."""
+    from vaserender.render.output import image_name, image_seed, item_seeds
+
+    assert item_seeds(0, 0) == tuple(int(v) for v in np.random.SeedSequence((0, 0)).generate_state(2))
+    assert item_seeds(11, 3) == (520846937, 3839253123)
+    assert (image_seed(11, 3, "upright"), image_seed(11, 3, "inverted")) == item_seeds(11, 3)
+    assert item_seeds(11, 4) != item_seeds(11, 3) != item_seeds(12, 3)
+    assert image_name("3fa2c1b07d9e", "inverted") == "3fa2c1b07d9e_inverted"
+
+
+@pytest.mark.parametrize("vase_id", ["../etc", "a/b", "", ".hidden", "a b", "é", "x" * 129, "a.b"])
+def test_an_id_that_is_not_a_safe_stem_is_refused(vase_id):
+    from vaserender.render.output import UnsafeIdError, image_name
+
+    with pytest.raises(UnsafeIdError, match="cannot name a file"):
+        image_name(vase_id, "upright")
+
+
+def test_render_to_files_writes_checksummed_files_and_isolates_a_failure(tmp_path, vases):
+    import hashlib
+
+    from vaserender.render.images import read_exr, read_png_metadata
+    from vaserender.render.mitsuba import Renderer
+    from vaserender.render.output import item_seeds
+    from vaserender.render.pipeline import job_vases, render_to_files, renderer_function
+
+    ids = ["a", "b", "c"]
+    with Renderer(load_studio("silhouette"), load_quality("draft"), size=16, threads=2) as r:
+        real = renderer_function(r)
+
+        def render(vase, **kw):
+            if vase.index == 1:
+                raise RuntimeError("vase b cannot be rendered")
+            return real(vase, **kw)
+
+        outcomes = list(render_to_files(render, job_vases(ids, vases, job_seed=5), tmp_path, exr=True))
+    assert [(o.vase.vase_id, o.orientation) for o in outcomes] == [
+        (v, o) for v in ids for o in ("upright", "inverted")]
+    assert [o.seed for o in outcomes] == [s for i in range(3) for s in item_seeds(5, i)]
+    assert [o.error is None for o in outcomes] == [True, True, False, False, True, True]
+    assert "cannot be rendered" in str(outcomes[2].error) and outcomes[2].files == ()
+    for o in outcomes[:2] + outcomes[4:]:
+        stem = f"{o.vase.vase_id}_{o.orientation}"
+        assert [f.path for f in o.files] == [f"{stem}.png", f"{stem}.exr"]
+        for f in o.files:
+            assert f.sha256 == hashlib.sha256((tmp_path / f.path).read_bytes()).hexdigest()
+        meta = read_png_metadata(tmp_path / f"{stem}.png")
+        assert meta["vase_id"] == o.vase.vase_id and meta["seed"] == o.seed and meta["orientation"] == o.orientation
+        assert read_exr(tmp_path / f"{stem}.exr")[1]["vase_id"] == o.vase.vase_id
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        f"{v}_{o}.{ext}" for v in "ac" for o in ("upright", "inverted") for ext in ("png", "exr"))
+
+
+def test_render_command_and_dataset_build_write_the_same_png_bytes(tmp_path):
+    """Item i of a dataset job with seed S is vase i of ``render --seed S``, byte for byte."""
+    from vaserender.data.build import build, load_spec
+    from vaserender.data.dataset import expand_sources
+    from vaserender.data.job import image_path, make_items
+
+    values = {"seed": 7, "studio": "catalogue", "quality": "draft", "size": 32,
+              "sources": [{"kind": "random", "count": 2}]}
+    spec = load_spec(None, values, base=tmp_path)
+    build(spec, tmp_path / "ds", base=tmp_path, progress=False)
+    expansion = expand_sources(spec, base=tmp_path)
+    items = make_items(spec, expansion.ids, expansion.sources, expansion.genotypes)
+    vase_file = tmp_path / "dataset_vases.jsonl"
+    write_records(vase_file, [{"id": it.vase_id, "x": list(it.x), "breaks": list(it.breaks)} for it in items])
+    out = tmp_path / "render"
+    result = CliRunner().invoke(main, ["render", str(vase_file), "-o", str(out), "--seed", "7", "--studio", "catalogue",
+                                       "--quality", "draft", "--size", "32"])
+    assert result.exit_code == 0, result.output
+    for it in items:
+        for o in ("upright", "inverted"):
+            ours = (out / f"{it.vase_id}_{o}.png").read_bytes()
+            assert ours == (tmp_path / "ds" / image_path(it, o)).read_bytes(), (it.index, o)
+    # The seed matters: another job seed gives other pixels.
+    other = tmp_path / "other"
+    result = CliRunner().invoke(main, ["render", str(vase_file), "-o", str(other), "--seed", "8", "--studio", "catalogue",
+                                       "--quality", "draft", "--size", "32", "--orientations", "upright"])
+    assert result.exit_code == 0, result.output
+    vid = items[0].vase_id
+    assert (other / f"{vid}_upright.png").read_bytes() != (out / f"{vid}_upright.png").read_bytes()
+
+
+def test_render_command_refuses_an_id_that_is_not_a_file_name(tmp_path, vases):
+    bad = tmp_path / "bad.jsonl"
+    write_records(bad, [{**vases[:1].records()[0], "id": "../outside"}])
+    out = tmp_path / "never"
+    result = CliRunner().invoke(main, ["render", str(bad), "-o", str(out), "--quality", "draft", "--size", "16"])
+    assert result.exit_code == 1 and "'../outside' cannot name a file" in result.output
+    assert not out.exists() and not (tmp_path / "outside_upright.png").exists()

@@ -101,10 +101,9 @@ def test_resume_after_kill_or_interrupt_is_byte_identical(tmp_path):
     clean = tmp_path / "clean"
     subprocess.run(cli + ["dataset", "build", *args, "-o", str(clean)], check=True, capture_output=True)
     reference = dataset_bytes(clean)
-    rng = np.random.default_rng(int(time.time()))
-    for sig in (signal.SIGKILL, signal.SIGINT):
+    for sig, target in ((signal.SIGKILL, 3), (signal.SIGINT, 7)):  # fixed kill points: a failure reproduces
         folder = tmp_path / sig.name
-        code, err = _start_and_stop(cli, args, folder, sig, int(rng.integers(1, 10)))
+        code, err = _start_and_stop(cli, args, folder, sig, target)
         done_before = len(list((folder / "items").glob("*.json")))
         assert code != 0 and done_before < 15  # really stopped mid-job
         if sig == signal.SIGINT:

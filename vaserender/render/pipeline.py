@@ -1,9 +1,9 @@
 """The one path from a vase to its image files on disk.
 
 ``vaserender render``, the dataset farm's workers and ``bench render`` all go through
-:func:`render_to_files`: each image is rendered with the seed of
-:mod:`vaserender.render.output`, stamped with its vase id, and written (PNG, and EXR
-when asked) atomically by one background thread while the next image renders. Every
+:func:`render_to_files`: each image is rendered with its vase's seed for that
+orientation (the scheme of :mod:`vaserender.render.output`, see :func:`job_vases`),
+stamped with its vase id, and written (PNG, and EXR when asked) atomically by one background thread while the next image renders. Every
 written file comes back with its SHA-256.
 
 The PNG's text metadata is the image's own (studio, its digest, quality settings with

@@ -12,6 +12,7 @@ import math
 import os
 import shutil
 import tempfile
+from importlib.resources import as_file
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from vaserender.errors import GenotypeError, InputError
 from vaserender.core.genotype import Genotypes, from_records
+from vaserender.resources import standardisation_file, standardisation_versions
 
 if TYPE_CHECKING:
     from vaserender.core.scores import Standardisation, Weights
@@ -216,16 +218,30 @@ def load_weights(spec: str) -> "Weights":
         raise InputError(f"{path}: {err}") from None
 
 
-#: The standardisation table shipped with vaserender (see ``vaserender calibrate``).
-STANDARDISATION_FILE = Path(__file__).with_name("data") / "standardisation-v1.json"
+#: The version of the shipped standardisation table used by default (see ``vaserender calibrate``).
+STANDARDISATION_VERSION = 1
+#: The default shipped table, ``vaserender/resources/standardisation-v{STANDARDISATION_VERSION}.json``.
+STANDARDISATION_FILE = standardisation_file(STANDARDISATION_VERSION)
 
 
-def load_standardisation(path: str | os.PathLike | None = None) -> "Standardisation":
+def load_standardisation(source: int | str | os.PathLike | None = None) -> "Standardisation":
+    """A standardisation table: the shipped one of version ``source`` (an int), a JSON file
+    at path ``source``, or the default shipped version when ``source`` is None."""
     from vaserender.core.scores import WeightsError, standardisation_from_mapping
 
-    path = Path(path) if path is not None else STANDARDISATION_FILE
+    if source is None:
+        source = STANDARDISATION_VERSION
+    if isinstance(source, int):
+        table = standardisation_file(source)
+        if not table.is_file():
+            known = ", ".join(map(str, standardisation_versions())) or "none"
+            raise InputError(f"no shipped standardisation table of version {source} (shipped: {known})")
+        with as_file(table) as path:
+            data, name = read_json(path), str(path)
+    else:
+        data, name = read_json(source), str(source)
     try:
-        return standardisation_from_mapping(read_json(path), name=str(path))
+        return standardisation_from_mapping(data, name=name)
     except WeightsError as err:
         raise InputError(str(err)) from None
 

@@ -20,6 +20,7 @@ import math
 import os
 import subprocess
 import tempfile
+from importlib.resources import as_file
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -27,8 +28,10 @@ import numpy as np
 
 from vaserender.core.genotype import Genotypes
 from vaserender.render.studio import Quality, Studio
+from vaserender.resources import cycles_worker
 
-WORKER = Path(__file__).with_name("cycles_worker.py")
+#: The script run under Blender's Python (:mod:`vaserender.bench.cycles_worker`).
+WORKER = cycles_worker()
 
 #: (label, samples, OIDN, denoise quality) of the Cycles runs; 4 bounces as Mitsuba's depth 6.
 CYCLES_RUNS: list[tuple[str, int, bool, str]] = [
@@ -124,8 +127,8 @@ def run_cycles(python: str, job: dict[str, Any], out_dir: Path, *, timeout: floa
     path = out_dir / "job.json"
     path.write_text(json.dumps(job))
     log = out_dir / "cycles.log"
-    with open(log, "w") as f:
-        proc = subprocess.run([python, str(WORKER), str(path)], stdout=f, stderr=subprocess.STDOUT,
+    with open(log, "w") as f, as_file(WORKER) as worker:
+        proc = subprocess.run([python, str(worker), str(path)], stdout=f, stderr=subprocess.STDOUT,
                               timeout=timeout, env={**os.environ, "PYTHONNOUSERSITE": "1"})
     if proc.returncode != 0 or not Path(job["result"]).is_file():
         tail = log.read_text(errors="replace").splitlines()[-15:]

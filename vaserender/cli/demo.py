@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from importlib.resources import as_file
 from pathlib import Path
 
 import click
 
 from vaserender.cli.common import clean_errors
+from vaserender.resources import scenes
 
-DEMO_JOB = Path(__file__).resolve().parents[2] / "scenes" / "jobs" / "demo.toml"
+#: The demo job, relative to the shipped catalogue (its control set is ``../control.jsonl``).
+DEMO_JOB = "jobs/demo.toml"
 
 
 @click.command()
@@ -28,8 +31,10 @@ def demo(output: Path, quiet: bool) -> None:
     from vaserender.data.build import build, load_spec
     from vaserender.data.dataset import verify
 
-    spec = load_spec(DEMO_JOB, {}, base=DEMO_JOB.parent)
-    report = build(spec, output, base=DEMO_JOB.parent, progress=not quiet)
+    with as_file(scenes()) as catalogue:  # the job's relative paths need a real folder
+        job = catalogue / DEMO_JOB
+        spec = load_spec(job, {}, base=job.parent)
+        report = build(spec, output, base=job.parent, progress=not quiet)
     problems = verify(output)
     if problems:
         raise click.ClickException("the demo dataset does not verify: " + "; ".join(problems[:5]))

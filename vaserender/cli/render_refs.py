@@ -20,6 +20,7 @@ from typing import Any
 import click
 import numpy as np
 
+#: In the source checkout (this is a developer command: an installed wheel has no tests/).
 REFERENCE_FILE = Path(__file__).resolve().parents[2] / "tests" / "data" / "render_reference.json"
 #: Tiny renders: (studio, vase index, orientation). Vases from ``sample(default_rng(GENOTYPE_SEED), 2)``.
 CASES = [
@@ -104,6 +105,11 @@ def main(output: Path, check: bool) -> None:
     """Regenerate (or check) the reference statistics of the tiny test renders."""
     from vaserender.io import write_json
 
+    if output == REFERENCE_FILE and not REFERENCE_FILE.parent.is_dir():
+        raise click.ClickException(f"{REFERENCE_FILE.parent} does not exist: render_refs maintains the test "
+                                   "references of a source checkout; run it from one (or pass --output)")
+    if check and not output.is_file():
+        raise click.ClickException(f"{output}: no such file")
     data = compute()
     if check:
         ref = json.loads(output.read_text())

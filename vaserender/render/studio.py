@@ -22,13 +22,16 @@ import math
 import os
 import tomllib
 from dataclasses import asdict, dataclass
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any, Mapping
 
 from vaserender.io import InputError
+from vaserender.resources import scenes
 
-#: Folder searched for studios by name (after ``VASERENDER_SCENES`` when set).
-SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+#: The catalogue shipped with vaserender, searched for studios by name last (after
+#: ``VASERENDER_SCENES`` and ``./scenes``).
+SCENES_DIR = scenes()
 QUALITY_FILE = "quality.toml"
 
 PROJECTIONS = ("perspective", "orthographic")
@@ -164,28 +167,36 @@ class Quality:
 # --------------------------------------------------------------------------- loading
 
 
-def scenes_dirs() -> list[Path]:
+def scenes_dirs() -> list[Traversable]:
     """Where studios are looked up by name: ``$VASERENDER_SCENES`` (``os.pathsep``-separated),
-    then ``./scenes``, then the project's ``scenes/``."""
-    dirs = [Path(p) for p in os.environ.get("VASERENDER_SCENES", "").split(os.pathsep) if p]
+    then ``./scenes``, then the catalogue shipped with vaserender (:data:`SCENES_DIR`)."""
+    dirs: list[Traversable] = [Path(p) for p in os.environ.get("VASERENDER_SCENES", "").split(os.pathsep) if p]
     dirs += [Path.cwd() / "scenes", SCENES_DIR]
-    seen: list[Path] = []
+    seen: list[Traversable] = []
     for d in dirs:
-        if d.resolve() not in [s.resolve() for s in seen]:
+        if _folder_key(d) not in [_folder_key(s) for s in seen]:
             seen.append(d)
     return seen
+
+
+def _folder_key(folder: Traversable) -> Traversable:
+    return folder.resolve() if isinstance(folder, Path) else folder
 
 
 def available_studios() -> list[str]:
     names: set[str] = set()
     for d in scenes_dirs():
         if d.is_dir():
-            names.update(p.stem for p in d.glob("*.toml") if p.name != QUALITY_FILE)
+            names.update(p.name.removesuffix(".toml") for p in d.iterdir()
+                         if p.name.endswith(".toml") and p.name != QUALITY_FILE)
     return sorted(names)
 
 
-def find_studio(name_or_path: str | os.PathLike) -> Path:
-    """Resolve a studio name (``catalogue``) or a path to a ``.toml`` file."""
+def find_studio(name_or_path: str | os.PathLike | Traversable) -> Traversable:
+    """Resolve a studio name (``catalogue``) or a path to a ``.toml`` file; a file found in
+    :func:`scenes_dirs` (a Traversable) is returned as it is."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        return name_or_path
     text = str(name_or_path)
     path = Path(text)
     if text.endswith(".toml") or os.sep in text or path.is_file():
@@ -200,16 +211,16 @@ def find_studio(name_or_path: str | os.PathLike) -> Path:
     raise StudioError(f"unknown studio {text!r}; available: {known} (or pass a .toml path)")
 
 
-def load_studio(name_or_path: str | os.PathLike) -> Studio:
+def load_studio(name_or_path: str | os.PathLike | Traversable) -> Studio:
     """Load and validate a studio by name or path; errors name the file and key."""
     path = find_studio(name_or_path)
     data = _read_toml(path)
-    return parse_studio(data, name=path.stem, source=str(path))
+    return parse_studio(data, name=Path(path.name).stem, source=str(path))
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def _read_toml(path: Traversable) -> dict[str, Any]:
     try:
-        with open(path, "rb") as f:
+        with path.open("rb") as f:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as err:
         raise StudioError(f"{path}: not valid TOML ({err})") from None
@@ -366,7 +377,8 @@ def parse_studio(data: Mapping[str, Any], *, name: str, source: str = "<studio>"
 
 
 def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
-    """The quality presets, by name, from ``scenes/quality.toml`` (or ``path``)."""
+    """The quality presets, by name, from ``quality.toml`` in the first of :func:`scenes_dirs`
+    that has one (or from ``path``)."""
     if path is None:
         for d in scenes_dirs():
             if (d / QUALITY_FILE).is_file():
@@ -374,7 +386,8 @@ def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
                 break
         else:
             raise StudioError(f"no {QUALITY_FILE} in {', '.join(map(str, scenes_dirs()))}")
-    path = Path(path)
+    else:
+        path = Path(path)
     data = _read_toml(path)
     out = {}
     for name, table in data.items():
@@ -411,6 +424,7 @@ def _is_prime_square(n: int) -> bool:
 
 
 def load_quality(name: str, path: str | os.PathLike | None = None) -> Quality:
+    """One quality preset by name (see :func:`load_qualities`)."""
     presets = load_qualities(path)
     if name not in presets:
         raise StudioError(f"unknown quality {name!r}; available: {', '.join(presets)}")

@@ -23,6 +23,7 @@ import numpy as np
 
 from vaserender import io
 from vaserender.errors import InputError
+from vaserender.resources import web_asset
 from vaserender.survey import POSITIONS
 from vaserender.survey.design import balanced_design
 
@@ -100,7 +101,7 @@ def make_kit(dataset: Path, out: Path, *, params: KitParams, texts: Path | None 
         "dataset": {"path": str(dataset), "job_hash": job.get("spec_hash")},
         "items": items, "trials": trials,
     }
-    text_html = (texts or Path(__file__).with_name("web") / "texts.html").read_text(encoding="utf-8") if (
+    text_html = (texts or web_asset("texts.html")).read_text(encoding="utf-8") if (
         texts is None or Path(texts).is_file()) else _missing(texts)
     with io.atomic_dir(out) as tmp:
         io.write_json(tmp / "kit.json", kit)

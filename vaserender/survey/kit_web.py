@@ -12,7 +12,8 @@ import shutil
 from pathlib import Path
 from typing import Any, Mapping
 
-WEB = Path(__file__).with_name("web")
+from vaserender.resources import web_asset
+
 ASSETS = ("index.html", "survey.js", "style.css")
 
 
@@ -39,7 +40,7 @@ def write_web_kit(folder: Path, *, kit: Mapping[str, Any], dataset: Path, texts:
     for it in kit["items"]:
         shutil.copyfile(dataset / it["file_name"], folder / "images" / f"{it['image_id']}.png")
     for name in ASSETS:
-        text = (WEB / name).read_text(encoding="utf-8")
+        text = web_asset(name).read_text(encoding="utf-8")
         if name == "index.html":
             text = text.replace("<!--TEXTS-->", texts)
         (folder / name).write_text(text, encoding="utf-8")

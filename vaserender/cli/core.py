@@ -212,7 +212,7 @@ def calibrate(output: Path, count: int, seed: int) -> None:
     The shipped table is the default output of this command; regenerate it with:
 
     \b
-      vaserender calibrate -o vaserender/data/standardisation-v1.json
+      vaserender calibrate -o vaserender/resources/standardisation-v1.json
     """
     import numpy as np
 

@@ -23,7 +23,8 @@ from vaserender.survey.design import adaptive_choose
 from vaserender.survey.prng import SessionRandom
 from vaserender.survey.protocol import record_choice
 
-WEB = Path(__file__).with_name("web")
+from vaserender.resources import web_asset
+
 ASSETS = ("index.html", "survey.js", "style.css")
 
 
@@ -50,7 +51,7 @@ def write_web_kit(folder: Path, *, kit: Mapping[str, Any], dataset: Path, texts:
     for it in kit["items"]:
         shutil.copyfile(dataset / it["file_name"], folder / "images" / f"{it['image_id']}.png")
     for name in ASSETS:
-        text = (WEB / name).read_text(encoding="utf-8")
+        text = web_asset(name).read_text(encoding="utf-8")
         if name == "index.html":
             text = text.replace("<!--TEXTS-->", texts)
         (folder / name).write_text(text, encoding="utf-8")

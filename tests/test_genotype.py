@@ -64,16 +64,17 @@ def test_ids_are_stable_and_content_based():
         ({"x": [1, 2, 3, 4, 5], "breaks": [0, 1, 0]}, "field 'breaks[1]' = 1 is out of range"),
         ({"x": [1, 2, 3, 4, 5], "breaks": [18, 0, 0]}, "field 'breaks[0]' = 18 is out of range"),
         ({"x": [1, 2, 3, 4, 5], "breaks": [0, 0, 2.5]}, "field 'breaks[2]' must be an integer"),
-        ({"x": [1, 2, 3, 4, 5]}, "missing field 'breaks'"),
-        ({"breaks": [0, 0, 0]}, "missing field 'x'"),
+        ({"x": [1, 2, 3, 4, 5]}, "field 'breaks' is missing"),
+        ({"breaks": [0, 0, 0]}, "field 'x' is missing"),
         ({"x": [1, 2, True, 4, 5], "breaks": [0, 0, 0]}, "field 'x[2]' must be a number"),
     ],
 )
 def test_from_records_names_record_and_field(record, message):
     good = {"x": [0, 0, 0, 0, 0], "breaks": [0, 0, 0]}
     with pytest.raises(GenotypeError) as err:
-        from_records([good, record], where="line")
-    assert "line 2" in str(err.value) and message in str(err.value)
+        from_records([good, record])
+    assert err.value.index == 1 and message in str(err.value)
+    assert str(err.value).startswith("genotype 1: ") and err.value.field in message
 
 
 def test_array_validation():

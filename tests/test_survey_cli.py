@@ -135,7 +135,7 @@ def test_ingest_rejects_duplicates_and_missing_columns(kit, tmp_path):
     assert "c.csv, line 1: missing columns" in res.output and "chosen_position" in res.output
     p = write_csv(tmp_path / "p.csv", ["participant", "trial", "choice"], [["S", 99, "A"], ["S", 2, "Q"]])
     res = run("survey", "ingest", p, "--kit", tmp / "kit", "-o", tmp_path / "r", ok=False)
-    assert "p.csv, line 2: field 'trial': trial 99 is not in the kit's key" in res.output
+    assert "p.csv, line 2: field 'trial' = 99 is not in the kit's key" in res.output
     assert "p.csv, line 3: field 'choice' must be one of A, B, C, D" in res.output
     assert not (tmp_path / "r").exists()
 

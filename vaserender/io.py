@@ -29,7 +29,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise _renamed(err, path) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -40,6 +43,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def _renamed(err: OSError, path: str | os.PathLike) -> OSError:
+    """The same failure (errno, cause) reported for ``path`` rather than a temporary name beside it."""
+    return OSError(err.errno, err.strerror, str(path))
 
 
 def _umask() -> int:
@@ -53,7 +61,10 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary folder beside ``path``; on success it replaces ``path`` whole."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    except OSError as err:
+        raise _renamed(err, path) from None
     try:
         yield tmp
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
@@ -120,14 +131,14 @@ def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
     """Read a JSONL or Parquet file of records; errors name the file and line."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise InputError("no such file", file=path)
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 
         try:
             return pq.read_table(path).to_pylist()
         except Exception as err:  # pyarrow raises several types for a bad file
-            raise InputError(f"{path}: not a readable Parquet file ({err})") from None
+            raise InputError(f"not a readable Parquet file ({err})", file=path) from None
     records = []
     try:
         with open(path, encoding="utf-8") as f:
@@ -137,15 +148,13 @@ def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
                 try:
                     rec = json.loads(line, parse_constant=_reject_constant)
                 except (json.JSONDecodeError, ValueError) as err:
-                    raise InputError(f"{path}, line {number}: not valid JSON ({err})") from None
+                    raise InputError(f"not valid JSON ({err})", file=path, line=number) from None
                 if not isinstance(rec, dict):
-                    raise InputError(f"{path}, line {number}: expected a JSON object")
+                    raise InputError("expected a JSON object", file=path, line=number)
                 rec["__line__"] = number
                 records.append(rec)
     except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+        raise InputError("not a UTF-8 text file", file=path) from None
     return records
 
 
@@ -161,29 +170,22 @@ def read_genotypes(path: str | os.PathLike) -> tuple[list[str], Genotypes]:
     """
     records = read_records(path)
     if not records:
-        raise InputError(f"{path}: holds no genotypes")
+        raise InputError("holds no genotypes", file=path)
     lines = [rec.pop("__line__", i + 1) for i, rec in enumerate(records)]
     try:
-        genotypes = from_records(records, where="line")
+        genotypes = from_records(records)
     except GenotypeError as err:
-        msg = str(err)
-        # from_records counts records; translate to file line numbers.
-        if msg.startswith("line "):
-            index, rest = msg[len("line "):].split(":", 1)
-            msg = f"line {lines[int(index) - 1]}:{rest}"
-        raise InputError(f"{path}, {msg}") from None
+        raise err.at(file=path, line=None if err.index is None else lines[err.index]) from None
     ids = genotypes.ids()
     seen: dict[str, int] = {}
     for i, rec in enumerate(records):
         if "id" in rec:
             gid = rec["id"]
             if not isinstance(gid, str) or not gid.strip():
-                raise InputError(f"{path}, line {lines[i]}: field 'id' must be a non-empty string")
+                raise InputError("must be a non-empty string", file=path, line=lines[i], field="id")
             ids[i] = gid
         if ids[i] in seen:
-            raise InputError(
-                f"{path}, line {lines[i]}: field 'id' {ids[i]!r} repeats line {seen[ids[i]]}"
-            )
+            raise InputError(f"{ids[i]!r} repeats line {seen[ids[i]]}", file=path, line=lines[i], field="id")
         seen[ids[i]] = lines[i]
     return ids, genotypes
 
@@ -192,13 +194,15 @@ def read_json(path: str | os.PathLike) -> Any:
     """Parse a JSON file; errors name the file and the position."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise InputError("no such file", file=path)
     try:
-        return json.loads(path.read_text(encoding="utf-8"), parse_constant=_reject_constant)
-    except (json.JSONDecodeError, ValueError) as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{path}: cannot read ({err})") from None
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", file=path) from None
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except ValueError as err:  # json.JSONDecodeError, or a NaN/Infinity constant
+        raise InputError(f"not valid JSON ({err})", file=path) from None
 
 
 def load_weights(spec: str) -> "Weights":
@@ -213,7 +217,7 @@ def load_weights(spec: str) -> "Weights":
     try:
         return weights_from_mapping(read_json(path), name=str(path))
     except WeightsError as err:
-        raise InputError(f"{path}: {err}") from None
+        raise err.at(file=path) from None
 
 
 #: The standardisation table shipped with vaserender (see ``vaserender calibrate``).
@@ -259,7 +263,10 @@ def staged_files(folder: str | os.PathLike) -> Iterator[Path]:
     """
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
+    except OSError as err:
+        raise _renamed(err, folder) from None
     try:
         yield stage
         folder.mkdir(exist_ok=True)

@@ -54,20 +54,18 @@ class Genotypes:
                 breaks != np.round(breaks)
             ):
                 bad = _first_bad_row(~_is_integral(breaks))
-                raise GenotypeError(f"genotype {bad}: field 'breaks' must hold integers")
+                raise GenotypeError("must hold integers", index=bad, field="breaks")
         breaks = breaks.astype(np.int64)
         finite = np.isfinite(x)
         if not finite.all():
             row, col = np.argwhere(~finite)[0]
-            raise GenotypeError(
-                f"genotype {row}: field 'x[{col}]' must be finite, got {x[row, col]}"
-            )
+            raise GenotypeError(f"must be finite, got {x[row, col]}", index=int(row), field=f"x[{col}]")
         ok = (breaks == 0) | ((breaks >= BREAK_LOW) & (breaks <= BREAK_HIGH))
         if not ok.all():
             row, col = np.argwhere(~ok)[0]
             raise GenotypeError(
-                f"genotype {row}: field 'breaks[{col}]' = {breaks[row, col]} is out of range; "
-                f"allowed 0 or {BREAK_LOW[col]}..{BREAK_HIGH[col]}"
+                f"= {breaks[row, col]} is out of range; allowed 0 or {BREAK_LOW[col]}..{BREAK_HIGH[col]}",
+                index=int(row), field=f"breaks[{col}]",
             )
         x.setflags(write=False)
         breaks.setflags(write=False)
@@ -154,65 +152,55 @@ def random_break_values(rng: np.random.Generator, shape: tuple[int, int]) -> np.
     return np.round(rng.random(shape) * BREAK_SPAN).astype(np.int64) + BREAK_LOW
 
 
-def from_records(records: Iterable[Mapping[str, Any]], *, where: str = "record") -> Genotypes:
+def from_records(records: Iterable[Mapping[str, Any]]) -> Genotypes:
     """Validate dicts with ``x`` (5 finite numbers) and ``breaks`` (3 integers).
 
-    ``where`` names the records in errors; record ``i`` is reported as ``{where} {i + 1}``
-    (e.g. ``"line"`` gives ``line 3``). Other keys (such as ``id``) are ignored here.
+    A :class:`GenotypeError` gives the record's 0-based position as ``index`` and the
+    field at fault as ``field``. Other keys (such as ``id``) are ignored here.
     """
     xs: list[list[float]] = []
     bs: list[list[int]] = []
     for i, rec in enumerate(records):
-        label = f"{where} {i + 1}"
-        xs.append(_parse_genes(rec, label))
-        bs.append(_parse_breaks(rec, label))
+        xs.append(_parse_genes(rec, i))
+        bs.append(_parse_breaks(rec, i))
     if not xs:
         return empty()
-    try:
-        return Genotypes(np.array(xs, dtype=np.float64), np.array(bs, dtype=np.int64))
-    except GenotypeError as err:  # re-label the row index with the caller's words
-        msg = str(err)
-        if msg.startswith("genotype "):
-            row, rest = msg[len("genotype "):].split(":", 1)
-            raise GenotypeError(f"{where} {int(row) + 1}:{rest}") from None
-        raise
+    return Genotypes(np.array(xs, dtype=np.float64), np.array(bs, dtype=np.int64))
 
 
-def _parse_genes(rec: Mapping[str, Any], label: str) -> list[float]:
+def _parse_genes(rec: Mapping[str, Any], index: int) -> list[float]:
     if not isinstance(rec, Mapping):
-        raise GenotypeError(f"{label}: expected an object with 'x' and 'breaks', got {type(rec).__name__}")
+        raise GenotypeError(f"expected an object with 'x' and 'breaks', got {type(rec).__name__}", index=index)
     if "x" not in rec:
-        raise GenotypeError(f"{label}: missing field 'x'")
+        raise GenotypeError("is missing", index=index, field="x")
     x = rec["x"]
     if not isinstance(x, (list, tuple)) or len(x) != N_GENES:
-        raise GenotypeError(f"{label}: field 'x' must be a list of {N_GENES} numbers, got {x!r}")
+        raise GenotypeError(f"must be a list of {N_GENES} numbers, got {x!r}", index=index, field="x")
     out = []
     for j, v in enumerate(x):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise GenotypeError(f"{label}: field 'x[{j}]' must be a number, got {v!r}")
+            raise GenotypeError(f"must be a number, got {v!r}", index=index, field=f"x[{j}]")
         if not math.isfinite(v):
-            raise GenotypeError(f"{label}: field 'x[{j}]' must be finite, got {v!r}")
+            raise GenotypeError(f"must be finite, got {v!r}", index=index, field=f"x[{j}]")
         out.append(float(v))
     return out
 
 
-def _parse_breaks(rec: Mapping[str, Any], label: str) -> list[int]:
+def _parse_breaks(rec: Mapping[str, Any], index: int) -> list[int]:
     breaks = rec.get("breaks", None)
     if "breaks" not in rec:
-        raise GenotypeError(f"{label}: missing field 'breaks'")
+        raise GenotypeError("is missing", index=index, field="breaks")
     if not isinstance(breaks, (list, tuple)) or len(breaks) != N_BREAKS:
-        raise GenotypeError(
-            f"{label}: field 'breaks' must be a list of {N_BREAKS} integers, got {breaks!r}"
-        )
+        raise GenotypeError(f"must be a list of {N_BREAKS} integers, got {breaks!r}", index=index, field="breaks")
     out = []
     for j, v in enumerate(breaks):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
-            raise GenotypeError(f"{label}: field 'breaks[{j}]' must be an integer, got {v!r}")
+            raise GenotypeError(f"must be an integer, got {v!r}", index=index, field=f"breaks[{j}]")
         v = int(v)
         if v != 0 and not BREAK_LOW[j] <= v <= BREAK_HIGH[j]:
             raise GenotypeError(
-                f"{label}: field 'breaks[{j}]' = {v} is out of range; "
-                f"allowed 0 or {BREAK_LOW[j]}..{BREAK_HIGH[j]}"
+                f"= {v} is out of range; allowed 0 or {BREAK_LOW[j]}..{BREAK_HIGH[j]}",
+                index=index, field=f"breaks[{j}]",
             )
         out.append(v)
     return out

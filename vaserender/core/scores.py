@@ -13,16 +13,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from vaserender.errors import VaserenderError
+from vaserender.errors import WeightsError
 from vaserender.core.measures import MEASURE_NAMES, ORIENTATION_MEASURES, STYLE_MEASURES
 
 #: Score of a vase whose widest radius exceeds :data:`MAX_RADIUS` (SPEC §6).
 RADIUS_PENALTY = -40.0
 MAX_RADIUS = 2.0
-
-
-class WeightsError(VaserenderError):
-    """A weight table is invalid; the message names the key."""
 
 
 @dataclass(frozen=True)

@@ -18,15 +18,12 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from vaserender import io
+from vaserender.errors import Interrupted
 from vaserender.data.dataset import compact, expand_sources, read_sidecars, valid_sidecar
 from vaserender.data.farm import DaskExecutor, EmbeddedExecutor, RenderSettings, append_line, run_items
 from vaserender.data.job import Item, JobError, JobSpec, make_items, parse_spec
 
 LEDGER, FAILED, LOG = "ledger.jsonl", "failed.jsonl", "job.log"
-
-
-class Interrupted(Exception):
-    """The build was stopped (Ctrl-C); running the same command resumes it."""
 
 
 def load_spec(config: Path | None, overrides: Mapping[str, Any], *, base: Path) -> JobSpec:

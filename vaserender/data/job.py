@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from vaserender.errors import VaserenderError
+from vaserender.errors import JobError
 from vaserender.core.genotype import Genotypes
 
 SOURCE_KINDS = ("random", "evolved", "birkhoff", "map-elites", "control", "file")
@@ -25,10 +25,6 @@ SPLITS = ("train", "validation", "test")
 ORIENTATIONS = ("upright", "inverted")
 #: Population size of the GA runs behind "evolved" and "birkhoff" sources.
 RUN_POPULATION = 20
-
-
-class JobError(VaserenderError):
-    """A job spec is invalid; the message names the key."""
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ import numpy as np
 import trimesh
 
 from vaserender.core.genotype import Genotypes
+from vaserender.errors import MeshError
 from vaserender.core.profile import HEIGHT, MIN_RADIUS, PRINT_MIN_RADIUS, profiles
 
 #: Turning angle (radians) above which a section vertex gets split normals.
@@ -36,10 +37,6 @@ SHARP_ANGLE = math.radians(30.0)
 #: Wall, base and rim of the render solid, in model units (profile height 5).
 RENDER_WALL = 0.08
 RENDER_BASE = 0.12
-
-
-class MeshError(ValueError):
-    """A vase cannot be built with the requested parameters (e.g. a wall too thick)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -38,6 +38,7 @@ import numpy as np
 
 from vaserender import __version__
 from vaserender.core.genotype import Genotypes
+from vaserender.errors import RendererUnavailable
 from vaserender.render.images import srgb_encode, to_srgb8
 from vaserender.render.studio import Quality, Studio
 
@@ -53,10 +54,6 @@ _LLVM_FIX = (
     "install a newer LLVM (Debian 12: `apt-get install libllvm19`) and, if several are "
     "installed, select it with DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM-19.so"
 )
-
-
-class RendererUnavailable(RuntimeError):
-    """Mitsuba, its ``llvm_ad_rgb`` variant or the LLVM library cannot be used here."""
 
 
 _backend_lock = threading.Lock()

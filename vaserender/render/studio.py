@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from vaserender.io import InputError
+from vaserender.errors import StudioError
 
 #: Folder searched for studios by name (after ``VASERENDER_SCENES`` when set).
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
@@ -37,10 +37,6 @@ BACKDROPS = ("cyclorama", "plain")
 ALPHAS = ("opaque", "object")
 SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 DENOISE = ("none", "fast", "balanced", "high")
-
-
-class StudioError(InputError):
-    """A studio or quality file is missing or invalid; the message names the file and key."""
 
 
 @dataclass(frozen=True)

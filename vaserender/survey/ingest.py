@@ -25,7 +25,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from vaserender.errors import InputError
+from vaserender.errors import InputError, InvalidRows
 from vaserender.survey import POSITIONS
 
 WEB_COLUMNS = ("participant", "trial", "item_A", "item_B", "item_C", "item_D", "chosen_position", "chosen_id",
@@ -66,7 +66,7 @@ def read_kit(folder: Path) -> dict[str, Any]:
     path = Path(folder) / "kit.json"
     kit = io.read_json(path)
     if not isinstance(kit, dict) or kit.get("format") != "vaserender-survey-kit" or not isinstance(kit.get("items"), list):
-        raise InputError(f"{path}: not a vaserender survey kit (expected format 'vaserender-survey-kit' and an 'items' list)")
+        raise InputError("not a vaserender survey kit (expected format 'vaserender-survey-kit' and an 'items' list)", file=path)
     return kit
 
 
@@ -75,7 +75,7 @@ def read_responses(paths: Sequence[Path], *, kit: Mapping[str, Any]) -> Response
     known = {it["image_id"] for it in kit["items"]}
     key = {int(t["trial"]): t for t in kit.get("trials", [])}
     out = Responses()
-    errors: list[str] = []
+    errors: list[InputError] = []
     seen: dict[tuple[str, int], str] = {}
     for path in paths:
         path = Path(path)
@@ -89,69 +89,65 @@ def read_responses(paths: Sequence[Path], *, kit: Mapping[str, Any]) -> Response
             have = set(header)
             web_missing = [c for c in WEB_COLUMNS if c not in have]
             paper_missing = [c for c in PAPER_COLUMNS if c not in have]
-            raise InputError(f"{path}, line 1: missing columns: as a web file {', '.join(web_missing)}; "
-                             f"as a paper answer sheet {', '.join(paper_missing)}")
+            raise InputError(f"missing columns: as a web file {', '.join(web_missing)}; "
+                             f"as a paper answer sheet {', '.join(paper_missing)}", file=path, line=1)
         out.files.append({"path": str(path), "kind": kind, "rows": len(rows), "sha256": digest})
         for line, row in rows:
             where = f"{path}, line {line}"
             try:
                 choice = _web_row(row, where, known, kit) if kind == "web" else _paper_row(row, where, key, out.warnings)
-            except _RowError as err:
-                errors.append(f"{where}: {err}")
+            except InputError as err:  # the row helpers know the field; the location is added here
+                errors.append(err.at(file=path, line=line))
                 continue
             if choice is None:
                 continue
             ident = (choice.participant, choice.trial)
             if ident in seen:
-                errors.append(f"{where}: participant {choice.participant!r} trial {choice.trial} repeats {seen[ident]}")
+                errors.append(InputError(f"participant {choice.participant!r} trial {choice.trial} repeats {seen[ident]}",
+                                         file=path, line=line))
                 continue
             seen[ident] = where
             out.choices.append(choice)
     if errors:
-        more = f"\n  ... and {len(errors) - MAX_ERRORS} more" if len(errors) > MAX_ERRORS else ""
-        raise InputError(f"{len(errors)} invalid response rows:\n  " + "\n  ".join(errors[:MAX_ERRORS]) + more)
+        raise InvalidRows("invalid response rows", errors=errors, shown=MAX_ERRORS)
     if not out.choices:
         raise InputError("the response files hold no answered trials")
     return out
 
 
-class _RowError(Exception):
-    pass
-
-
 def _read_csv(path: Path) -> tuple[list[tuple[int, dict[str, str]]], list[str]]:
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise InputError("no such file", file=path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.reader(f)
             try:
                 header = [h.strip() for h in next(reader)]
             except StopIteration:
-                raise InputError(f"{path}: empty file (expected a header row)") from None
+                raise InputError("empty file (expected a header row)", file=path) from None
             dupes = sorted({h for h in header if header.count(h) > 1})
             if dupes:
-                raise InputError(f"{path}, line 1: repeated columns: {', '.join(dupes)}")
+                raise InputError(f"repeated columns: {', '.join(dupes)}", file=path, line=1)
             rows = []
             for values in reader:
                 if not any(v.strip() for v in values):
                     continue
                 line = reader.line_num
                 if len(values) > len(header):
-                    raise InputError(f"{path}, line {line}: {len(values)} fields but the header has {len(header)}")
+                    raise InputError(f"{len(values)} fields but the header has {len(header)}", file=path, line=line)
                 values = values + [""] * (len(header) - len(values))
                 rows.append((line, {h: v.strip() for h, v in zip(header, values)}))
     except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
+        raise InputError("not a UTF-8 text file", file=path) from None
     except csv.Error as err:
-        raise InputError(f"{path}: not a readable CSV file ({err})") from None
+        raise InputError(f"not a readable CSV file ({err})", file=path) from None
     return rows, header
 
 
 def _required(row: Mapping[str, str], name: str) -> str:
     value = row.get(name, "")
     if value == "":
-        raise _RowError(f"field {name!r} is empty")
+        raise InputError("is empty", field=name)
     return value
 
 
@@ -160,16 +156,16 @@ def _trial_number(row: Mapping[str, str]) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise _RowError(f"field 'trial' must be a whole number, got {text!r}") from None
+        raise InputError(f"must be a whole number, got {text!r}", field="trial") from None
     if value < 1:
-        raise _RowError(f"field 'trial' must be 1 or more, got {value}")
+        raise InputError(f"must be 1 or more, got {value}", field="trial")
     return value
 
 
 def _position(text: str, name: str) -> int:
     letter = text.upper()
     if letter not in POSITIONS:
-        raise _RowError(f"field {name!r} must be one of {', '.join(POSITIONS)}, got {text!r}")
+        raise InputError(f"must be one of {', '.join(POSITIONS)}, got {text!r}", field=name)
     return POSITIONS.index(letter)
 
 
@@ -177,30 +173,30 @@ def _web_row(row, where, known, kit) -> Choice:
     participant = _required(row, "participant")
     trial = _trial_number(row)
     if row.get("kit_id") and kit.get("kit_id") and row["kit_id"] != kit["kit_id"]:
-        raise _RowError(f"field 'kit_id' is {row['kit_id']!r} but the kit is {kit['kit_id']!r} (responses of another kit?)")
+        raise InputError(f"is {row['kit_id']!r} but the kit is {kit['kit_id']!r} (responses of another kit?)", field="kit_id")
     items = tuple(_required(row, f"item_{p}") for p in POSITIONS)
     for p, item in zip(POSITIONS, items):
         if item not in known:
-            raise _RowError(f"field 'item_{p}': unknown image id {item!r} (not in the kit)")
+            raise InputError(f"holds an unknown image id {item!r} (not in the kit)", field=f"item_{p}")
     if len(set(items)) != len(items):
-        raise _RowError("the four items of a trial must differ")
+        raise InputError("the four items of a trial must differ")
     slot = _position(_required(row, "chosen_position"), "chosen_position")
     chosen_id = _required(row, "chosen_id")
     if chosen_id != items[slot]:
-        raise _RowError(f"field 'chosen_id' {chosen_id!r} is not the item at position {POSITIONS[slot]} ({items[slot]!r})")
+        raise InputError(f"{chosen_id!r} is not the item at position {POSITIONS[slot]} ({items[slot]!r})", field="chosen_id")
     text = _required(row, "response_ms")
     try:
         ms = float(text)
     except ValueError:
-        raise _RowError(f"field 'response_ms' must be a number, got {text!r}") from None
+        raise InputError(f"must be a number, got {text!r}", field="response_ms") from None
     if not np.isfinite(ms) or ms < 0:
-        raise _RowError(f"field 'response_ms' must be a non-negative number, got {text!r}")
+        raise InputError(f"must be a non-negative number, got {text!r}", field="response_ms")
     attention = row.get("attention_check", "").upper() or None
     if attention is not None and attention not in POSITIONS:
-        raise _RowError(f"field 'attention_check' must be empty or one of {', '.join(POSITIONS)}, got {attention!r}")
+        raise InputError(f"must be empty or one of {', '.join(POSITIONS)}, got {attention!r}", field="attention_check")
     recorded = row.get("attention_passed", "").lower()
     if attention is not None and recorded not in ("", "true", "false", "1", "0", "pass", "fail"):
-        raise _RowError(f"field 'attention_passed' must be true or false, got {recorded!r}")
+        raise InputError(f"must be true or false, got {recorded!r}", field="attention_passed")
     return Choice(participant, trial, items, slot, ms, attention, where, row.get("design_education", ""))
 
 
@@ -208,7 +204,7 @@ def _paper_row(row, where, key, warnings) -> Choice | None:
     participant = _required(row, "participant")
     trial = _trial_number(row)
     if trial not in key:
-        raise _RowError(f"field 'trial': trial {trial} is not in the kit's key (trials 1..{max(key) if key else 0})")
+        raise InputError(f"= {trial} is not in the kit's key (trials 1..{max(key) if key else 0})", field="trial")
     text = row.get("choice", "")
     if text == "":
         warnings.append(f"{where}: participant {participant!r} left trial {trial} unanswered; not scored")
@@ -259,23 +255,23 @@ def read_truth(path: Path) -> tuple[list[str], np.ndarray]:
     id_col = next((c for c in ("item_id", "image_id", "id") if c in header), None)
     score_col = next((c for c in ("true_score", "score") if c in header), None)
     if id_col is None or score_col is None:
-        raise InputError(f"{path}, line 1: needs columns item_id and score (or true_score); found {', '.join(header)}")
+        raise InputError(f"needs columns item_id and score (or true_score); found {', '.join(header)}", file=path, line=1)
     ids, scores, seen = [], [], {}
     for line, row in rows:
         item = row[id_col]
         if item == "":
-            raise InputError(f"{path}, line {line}: field {id_col!r} is empty")
+            raise InputError("is empty", file=path, line=line, field=id_col)
         if item in seen:
-            raise InputError(f"{path}, line {line}: item {item!r} repeats line {seen[item]}")
+            raise InputError(f"{item!r} repeats line {seen[item]}", file=path, line=line, field=id_col)
         seen[item] = line
         try:
             value = float(row[score_col])
         except ValueError:
-            raise InputError(f"{path}, line {line}: field {score_col!r} must be a number, got {row[score_col]!r}") from None
+            raise InputError(f"must be a number, got {row[score_col]!r}", file=path, line=line, field=score_col) from None
         if not np.isfinite(value):
-            raise InputError(f"{path}, line {line}: field {score_col!r} must be finite, got {row[score_col]!r}")
+            raise InputError(f"must be finite, got {row[score_col]!r}", file=path, line=line, field=score_col)
         ids.append(item)
         scores.append(value)
     if len(ids) < 4:
-        raise InputError(f"{path}: a simulation needs at least 4 items, found {len(ids)}")
+        raise InputError(f"a simulation needs at least 4 items, found {len(ids)}", file=path)
     return ids, np.array(scores)

@@ -93,7 +93,8 @@ def measure_names(spec: str) -> tuple[str, ...]:
 def read_results(folder: Path) -> tuple[dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
     record = io.read_json(Path(folder) / "results.json")
     if not isinstance(record, dict) or record.get("format") != "vaserender-survey-results":
-        raise InputError(f"{Path(folder) / 'results.json'}: not a vaserender survey results file (make one with `vaserender survey ingest`)")
+        raise InputError("not a vaserender survey results file (make one with `vaserender survey ingest`)",
+                         file=Path(folder) / "results.json")
     items = io.read_records(Path(folder) / "items.jsonl")
     choices = io.read_records(Path(folder) / "choices.jsonl")
     return record, items, choices
@@ -103,11 +104,15 @@ def fit_weights(folder: Path, *, method: str, measures: str = "final", engine: s
     """Fit weights from a results folder; returns the fit and the JSON document to write."""
     record, items, choices = read_results(folder)
     names = measure_names(measures)
+    if method == "spearman" and len(names) != 9:
+        raise InputError(f"the Spearman method needs the 9 measures M1..M9 (--measures final or first), got {len(names)}: "
+                         f"{', '.join(names)}")
     by_id = {it["image_id"]: it for it in items}
     for it in items:
         missing = [n for n in names if n not in it.get("standardised", {})]
         if missing:
-            raise InputError(f"{Path(folder) / 'items.jsonl'}, line {it.get('__line__')}: lacks standardised measures {', '.join(missing)}")
+            raise InputError(f"lacks standardised measures {', '.join(missing)}", file=Path(folder) / "items.jsonl",
+                             line=it.get("__line__"), field="standardised")
     if method == "spearman":
         vases: dict[str, dict[str, Any]] = {}
         for it in items:
@@ -124,7 +129,8 @@ def fit_weights(folder: Path, *, method: str, measures: str = "final", engine: s
         for c in choices:
             unknown = [i for i in c["items"] if i not in by_id]
             if unknown:
-                raise InputError(f"{Path(folder) / 'choices.jsonl'}, line {c['__line__']}: unknown item {unknown[0]!r}")
+                raise InputError(f"names an unknown item {unknown[0]!r}", file=Path(folder) / "choices.jsonl",
+                                 line=c["__line__"], field="items")
         feats = np.array([[[by_id[i]["standardised"][n] for n in names] for i in c["items"]] for c in choices])
         chosen = np.array([c["chosen"] for c in choices])
         fit = logit_weights(names=names, features=feats, chosen=chosen, engine=engine)

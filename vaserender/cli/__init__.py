@@ -7,10 +7,13 @@ Commands live in ``vaserender/cli/``; they are imported only when used, so
 from __future__ import annotations
 
 import importlib
+import shlex
+from typing import Any
 
 import click
 
 from vaserender import __version__
+from vaserender.cli.common import error_boundary
 
 #: command name -> "module:attribute" of its click command.
 COMMANDS = {
@@ -30,7 +33,25 @@ COMMANDS = {
 }
 
 
+#: Key of the command line in ``click.Context.meta``, quoted by bug reports.
+COMMAND_LINE = "vaserender.command_line"
+
+
 class LazyGroup(click.Group):
+    """The top-level group: imports a command's module only when it runs, and is the
+    CLI's single error boundary (:func:`vaserender.cli.common.error_boundary`)."""
+
+    def make_context(self, info_name: str | None, args: list[str], parent: click.Context | None = None,
+                     **extra: Any) -> click.Context:
+        line = shlex.join(["vaserender", *args])
+        ctx = super().make_context(info_name, list(args), parent=parent, **extra)
+        ctx.meta[COMMAND_LINE] = line
+        return ctx
+
+    def invoke(self, ctx: click.Context) -> Any:
+        with error_boundary(ctx.meta.get(COMMAND_LINE, ctx.command_path)):
+            return super().invoke(ctx)
+
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(COMMANDS)
 

@@ -7,8 +7,6 @@ import json
 
 import click
 
-from vaserender.cli.common import clean_errors
-
 #: subcommand -> "module:attribute"; modules are imported only when used.
 BENCHMARKS = {
     "measures": "vaserender.cli.bench:measures",
@@ -44,7 +42,6 @@ def bench() -> None:
 @click.option("--loop-count", type=click.IntRange(10), default=2_000, show_default=True, help="Vases measured one at a time for the baseline.")
 @click.option("--generations", type=click.IntRange(1), default=100, show_default=True)
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
-@clean_errors
 def measures(count: int, loop_count: int, generations: int, seed: int) -> None:
     """Measures per second, batched vs one vase at a time; and a final-method evolution."""
     from threadpoolctl import threadpool_limits
@@ -62,7 +59,6 @@ def measures(count: int, loop_count: int, generations: int, seed: int) -> None:
 @click.option("--size", type=click.IntRange(16, 4096), default=128, show_default=True)
 @click.option("--quality", default="draft", show_default=True)
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True)
-@clean_errors
 def farm(items: int, size: int, quality: str, workers: int) -> None:
     """Farm pipeline efficiency: summed render time / (wall time x workers), and per-item overhead."""
     from vaserender.bench.farm import bench_farm

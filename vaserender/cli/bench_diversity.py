@@ -8,8 +8,6 @@ from typing import Any, Mapping
 
 import click
 
-from vaserender.cli.common import clean_errors
-
 #: The thresholds (orientation-invariant ``D``) at which each archive is selected again.
 TRADE_OFF = (6.0, 7.0, 8.0, 9.0, 10.0, 15.0, 20.0, 25.0, 30.0)
 
@@ -265,7 +263,6 @@ def _ratios(ga: dict, qd: dict) -> dict:
                    "population: top vases of one run; runs: the best vase of each of --count runs.")
 @click.option("--sheets", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Folder for a contact sheet of every set compared (seed, baseline, method).")
-@clean_errors
 def diversity(seeds: str, count: int, threshold: float, generations: int, emitter: str, descriptors: str | None,
               baselines: tuple[str, ...], sheets: Path | None) -> None:
     """Fitness and diversity of 10 vases: final-method GA against a MAP-Elites archive.

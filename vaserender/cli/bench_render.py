@@ -6,8 +6,6 @@ import json
 
 import click
 
-from vaserender.cli.common import clean_errors
-
 
 @click.command("render")
 @click.option("--size", default=512, show_default=True, type=click.IntRange(8, 4096), help="Image side in pixels.")
@@ -38,7 +36,6 @@ from vaserender.cli.common import clean_errors
               help="Samples of Cycles' own reference (two halves).")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1, 1024), help="Render threads.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Also write the JSON here.")
-@clean_errors
 def render(size: int, studio: str, vases: int, seed: int, references: int, reference_spp: int, presets: str,
            no_naive: bool, memory: str, memory_size: int | None, candidates: bool, cache: str | None,
            no_cache: bool, blender: str | None, blender_size: int, blender_vases: int, blender_reference_spp: int,

@@ -1,17 +1,73 @@
-"""What every command shares: turning library errors into clean CLI failures."""
+"""What every command shares: the error boundary of the CLI and small option parsers.
+
+Exit codes: 0 success; 1 a user error (bad input or configuration, a missing
+renderer, an unreadable or unwritable path), printed as one ``Error: ...`` line;
+2 a click usage error (unknown option, bad option value); 3 ``dataset build``
+finished with failed items; 70 a bug (``EX_SOFTWARE``): the traceback and how to
+report it; 130 an interrupted ``dataset build`` (run it again to resume).
+"""
 
 from __future__ import annotations
 
-import functools
-from typing import Any, Callable
+import contextlib
+import errno
+import traceback
+from typing import Iterator
 
 import click
 
-from vaserender.errors import VaserenderError
+from vaserender import __version__
+from vaserender.errors import Interrupted, VaserenderError
+
+#: Exit code of a bug, an exception that is not a user error (``EX_SOFTWARE`` of sysexits.h).
+BUG_EXIT = 70
+#: Exit code of an interrupted build, as a shell reports a command stopped by Ctrl-C (128 + SIGINT).
+INTERRUPTED_EXIT = 130
 
 
 class UsageError(click.ClickException):
     """A clean failure: the message is printed as ``Error: ...`` and the exit code is 1."""
+
+
+@contextlib.contextmanager
+def error_boundary(command: str) -> Iterator[None]:
+    """Turn whatever escapes a command into one of the CLI's exits (see the module docstring).
+
+    ``command`` is the command line, quoted in the bug report. click's own exceptions
+    (usage errors, ``Abort``, ``Exit``) and ``KeyboardInterrupt`` pass through to click.
+    """
+    try:
+        yield
+    except (click.ClickException, click.exceptions.Exit, click.Abort):
+        raise
+    except Interrupted as err:
+        click.echo(f"vaserender: {err}", err=True)
+        raise click.exceptions.Exit(INTERRUPTED_EXIT) from None
+    except VaserenderError as err:
+        raise UsageError(str(err)) from None
+    except OSError as err:
+        if err.errno == errno.EPIPE:
+            raise  # a closed pipe (``| head``): click exits quietly
+        raise UsageError(os_error_message(err)) from None
+    except Exception:
+        click.echo(traceback.format_exc(), err=True, nl=False)
+        click.echo(bug_report(command), err=True)
+        raise click.exceptions.Exit(BUG_EXIT) from None
+
+
+def os_error_message(err: OSError) -> str:
+    """``"out/x.jsonl: Permission denied"``: the path (or paths) and the cause of an ``OSError``."""
+    cause = err.strerror or str(err)
+    if err.filename is None:
+        return cause
+    paths = f"{err.filename} -> {err.filename2}" if err.filename2 is not None else str(err.filename)
+    return f"{paths}: {cause}"
+
+
+def bug_report(command: str) -> str:
+    """The line printed under the traceback of a bug."""
+    return (f"This is a bug in vaserender {__version__}, not a problem with your input. Please report it "
+            f"with the version, the command (`{command}`) and the traceback above.")
 
 
 def int_list(text: str, option: str) -> tuple[int, ...]:
@@ -26,15 +82,3 @@ def name_list(text: str) -> tuple[str, ...]:
     """``"a, b,"`` as ``("a", "b")``: comma-separated names, blanks dropped."""
     return tuple(v.strip() for v in text.split(",") if v.strip())
 
-
-def clean_errors(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Report invalid input (files, genotypes, parameters) as an error message, exit 1."""
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return func(*args, **kwargs)
-        except VaserenderError as err:
-            raise UsageError(str(err)) from None
-
-    return wrapper

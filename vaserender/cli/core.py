@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError
 
 OUTPUT = click.Path(dir_okay=False, writable=True, path_type=Path)
 
@@ -24,7 +24,6 @@ def _check_output(path: Path) -> None:
 @click.option("--seed", type=click.IntRange(0), required=True, help="Random seed (recorded in the output).")
 @click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL file, or Parquet if it ends in .parquet.")
 @click.option("--spanning", is_flag=True, help="Pick vases that spread over the standardised measures (from 200 x N random ones).")
-@clean_errors
 def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
     """Sample random vase genotypes (SPEC §1).
 
@@ -70,7 +69,6 @@ def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
 @click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL or Parquet file of measures and scores.")
 @click.option("--weights", "weights_spec", default="final", show_default=True, help="Preset (first, final) or a JSON weights file.")
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None, help="Custom standardisation table (JSON); default: the shipped one.")
-@clean_errors
 def measure(genotype_file: Path, output: Path, weights_spec: str, standardisation: Path | None) -> None:
     """Measure vases: raw and standardised measures, style and orientation scores.
 
@@ -122,7 +120,6 @@ def measure(genotype_file: Path, output: Path, weights_spec: str, standardisatio
 @click.option("--iterations", type=click.IntRange(1, 1_000_000), default=None, help="map-elites: iterations [default: 60, i.e. 6000 evaluations].")
 @click.option("--sigma", type=click.FloatRange(0, min_open=True), default=None, help="map-elites: mutation step of the emitters [default: 0.1].")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, help="map-elites: also draw the archive heat map (PNG).")
-@clean_errors
 def evolve(method, weights_spec, seed, initial, standardisation, output, descriptors, cells, emitter, emitters,
            batch_size, iterations, sigma, plot, **options) -> None:
     """Evolve vases with the genetic algorithm of SPEC §6, or fill a MAP-Elites archive.
@@ -162,11 +159,10 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
         params = EvolutionParams(method=method, **options)
     except ValueError as err:
         raise UsageError(str(err)) from None
+    if initial_genotypes is not None and len(initial_genotypes) != params.population:
+        raise UsageError(f"{initial}: holds {len(initial_genotypes)} vases but --population is {params.population}")
     start = time.perf_counter()
-    try:
-        result = run(np.random.default_rng(seed), params=params, weights=weights, standardisation=table, initial=initial_genotypes)
-    except ValueError as err:
-        raise UsageError(str(err)) from None
+    result = run(np.random.default_rng(seed), params=params, weights=weights, standardisation=table, initial=initial_genotypes)
     seconds = time.perf_counter() - start
     scores = assess(result.population, weights=result.weights, standardisation=table)
     rows = scores.records(result.population.ids())
@@ -205,7 +201,6 @@ def run_record_path(output: Path) -> Path:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Where to write the table (JSON).")
 @click.option("-n", "--count", type=click.IntRange(1000), default=100_000, show_default=True, help="Random genotypes (each measured in both orientations).")
 @click.option("--seed", type=click.IntRange(0), default=2012, show_default=True)
-@clean_errors
 def calibrate(output: Path, count: int, seed: int) -> None:
     """Recompute the standardisation table (mean and std of every measure).
 

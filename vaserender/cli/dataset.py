@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError
 
 
 @click.group()
@@ -43,7 +43,6 @@ def dataset() -> None:
 @click.option("--retries", type=click.IntRange(0, 20), default=2, show_default=True, help="Retries of a failing item.")
 @click.option("--recycle-after", type=click.IntRange(0), default=0, show_default=True, help="Rebuild a worker's renderer after this many items (0: never).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@clean_errors
 def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control, genotypes, studio, quality, size,
           seed, weights_spec, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
     """Build a dataset from CONFIG.toml and/or flags; run it again to resume.
@@ -52,7 +51,7 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
     different job is refused; an interrupted build resumes where it stopped.
     Exit code 3 means the dataset was built but some items failed (failed.jsonl).
     """
-    from vaserender.data.build import Interrupted, build as run_build, load_spec
+    from vaserender.data.build import build as run_build, load_spec
 
     sources = []
     for kind, count in (("random", n_random), ("evolved", n_evolved), ("birkhoff", n_birkhoff), ("map-elites", n_map_elites)):
@@ -68,12 +67,8 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
     if config is None and not sources:
         raise UsageError("give a CONFIG.toml or at least one source (--random, --evolved, --birkhoff, --map-elites, --control, --genotypes)")
     spec = load_spec(config, overrides, base=Path.cwd())
-    try:
-        report = run_build(spec, output, base=Path.cwd(), workers=workers, scheduler=scheduler, retries=retries,
-                           recycle_after=recycle_after, progress=not quiet)
-    except Interrupted as err:
-        click.echo(f"vaserender: {err}", err=True)
-        raise SystemExit(130)
+    report = run_build(spec, output, base=Path.cwd(), workers=workers, scheduler=scheduler, retries=retries,
+                       recycle_after=recycle_after, progress=not quiet)
     rate = 2 * report.rendered / report.wall_seconds if report.wall_seconds else 0.0
     click.echo(f"dataset {spec.hash} in {output}: {report.counts['vases']} vases, {report.counts['images']} images "
                f"({report.rendered} rendered, {report.reused} already done, {len(report.failed)} failed; "

@@ -6,15 +6,12 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import clean_errors
-
 DEMO_JOB = Path(__file__).resolve().parents[2] / "scenes" / "jobs" / "demo.toml"
 
 
 @click.command()
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), default=Path("outputs/demo"), show_default=True)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@clean_errors
 def demo(output: Path, quiet: bool) -> None:
     """Sample, evolve (GA, Birkhoff-only, MAP-Elites), render and package a small dataset.
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError
 
 FORMATS = ("stl", "ply", "obj", "glb")
 _SAFE_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$")
@@ -33,7 +33,6 @@ _SAFE_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$")
               help="Steps around the axis [default: 128 printable, 192 render].")
 @click.option("--check", is_flag=True,
               help="Printable: fail (exit 1, write nothing) if any solid is not a valid, thick-enough solid.")
-@clean_errors
 def mesh(file: Path, output: Path, printable: bool, fmt: str, kind: str, height_mm: float, wall_mm: float,
          base_mm: float, foot_depth_mm: float, segments: int | None, check: bool) -> None:
     """Write a mesh of every vase in FILE (JSONL or Parquet genotypes).

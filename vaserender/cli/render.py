@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError
 
 ORIENTATION_CHOICES = {"both": ("upright", "inverted"), "upright": ("upright",), "inverted": ("inverted",)}
 
@@ -57,7 +57,6 @@ def _check_writable(out: Path) -> None:
               help="Render threads (fixed for reproducible pixels). Default: all cores.")
 @click.option("--kind", "mesh_kind", type=click.Choice(["solid", "skin"]), default="solid", show_default=True,
               help="Mesh: thin-walled solid vase, or the open outer skin of the original.")
-@clean_errors
 def render(file: Path, output: Path, studio: str, quality: str, size: int, exr: bool, orientations: str,
            seed: int, threads: int | None, mesh_kind: str) -> None:
     """Render studio images of every vase in FILE (JSONL or Parquet genotypes).

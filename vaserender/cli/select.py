@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors, int_list, name_list
+from vaserender.cli.common import UsageError, int_list, name_list
 
 #: GA options of ``evolve`` that mean nothing to a MAP-Elites run.
 _GA_ONLY = ("population", "children_per_parent", "generations", "gene_mutation", "break_toggle",
@@ -125,7 +125,6 @@ def _version(name: str) -> str:
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None)
 @click.option("--sheet", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Also draw a contact sheet of the picked vases (PNG).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSONL or Parquet of the picked vases, best first.")
-@clean_errors
 def select(vase_file: Path, count: int, threshold: float, weights_spec: str | None, invariant: bool,
            standardisation: Path | None, sheet: Path | None, output: Path) -> None:
     """Pick the K best mutually different vases, e.g. from a MAP-Elites archive.

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError
 
 
 @click.group()
@@ -35,7 +35,6 @@ def survey() -> None:
 @click.option("--split", help="Only images of this split (train, validation, test).")
 @click.option("--texts", type=click.Path(dir_okay=False, path_type=Path), help="Edited copy of the texts template (consent, instructions...).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the design and the positions.")
-@clean_errors
 def kit(dataset, output, print_kit, web_kit, trials, attention, web_design, split, texts, seed) -> None:
     """Write a survey kit for the images of DATASET: 4 vases a trial, positions A-D.
 
@@ -67,7 +66,6 @@ def kit(dataset, output, print_kit, web_kit, trials, attention, web_design, spli
               help="Exclude participants who failed more attention checks than this.")
 @click.option("--alpha", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
               help="Prior weight that keeps Plackett-Luce strengths finite.")
-@clean_errors
 def ingest(files, kit_dir, output, max_failed, alpha) -> None:
     """Read web CSVs and typed paper answer sheets; score every item.
 
@@ -100,7 +98,6 @@ def ingest(files, kit_dir, output, max_failed, alpha) -> None:
 @click.option("--noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="Gumbel noise on the true scores at each choice (0: always the best).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), help="Also write the report here (JSON).")
-@clean_errors
 def simulate(truth, runs, seed, target_std, max_trials, noise, output) -> None:
     """Validate SPEC §8's protocol: a simulated participant picks the highest known score.
 

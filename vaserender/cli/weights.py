@@ -6,8 +6,6 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import clean_errors
-
 
 @click.group()
 def weights() -> None:
@@ -29,7 +27,6 @@ def weights() -> None:
               help="Logit solver: NumPy Newton, or statsmodels ConditionalLogit (same estimate, slower).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Weights JSON file.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Also draw measures against scores (PNG).")
-@clean_errors
 def fit(results, method, measures, engine, output, plot) -> None:
     """Fit weights from a RESULTS folder of `vaserender survey ingest`.
 

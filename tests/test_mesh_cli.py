@@ -68,19 +68,19 @@ def test_render_skin_meshes(vases, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "extra, message",
+    "extra, message, code",
     [
-        (["--printable", "--wall-mm", "30", "--base-mm", "40"], "thick|closes|apart|wider"),
-        (["--printable", "--wall-mm", "0"], "wall_mm"),
-        (["--check"], "--printable"),
-        (["--format", "3mf"], "3mf"),
+        (["--printable", "--wall-mm", "30", "--base-mm", "40"], "thick|closes|apart|wider", 1),
+        (["--printable", "--wall-mm", "0"], "wall_mm", 1),
+        (["--check"], "--printable", 1),
+        (["--format", "3mf"], "3mf", 2),  # a click usage error
     ],
 )
-def test_bad_options_write_nothing(vases, tmp_path, extra, message):
+def test_bad_options_write_nothing(vases, tmp_path, extra, message, code):
     path, _ = vases
     out = tmp_path / "out"
     res = run("mesh", path, "-o", out, "--segments", "24", *extra)
-    assert res.exit_code != 0
+    assert res.exit_code == code and "Traceback" not in res.output
     assert message.split("|")[0] in res.output or any(m in res.output for m in message.split("|"))
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["vases.jsonl"]

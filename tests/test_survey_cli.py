@@ -140,6 +140,21 @@ def test_ingest_rejects_duplicates_and_missing_columns(kit, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+def test_invalid_rows_carry_file_line_and_field(kit, tmp_path):
+    from vaserender.errors import InvalidRows
+    from vaserender.survey.ingest import read_responses
+
+    tmp, record = kit
+    rows = web_rows(record, participant="P", utility={i["image_id"]: 0 for i in record["items"]}, rng=np.random.default_rng(3))
+    rows[1][12] = "slow"  # line 3: response_ms
+    rows[3][10] = "Z"  # line 5: chosen_position
+    f = write_csv(tmp_path / "r.csv", WEB_HEADER, rows)
+    with pytest.raises(InvalidRows) as caught:
+        read_responses([f], kit=record)
+    assert [(e.file, e.line, e.field) for e in caught.value.errors] == [(f, 3, "response_ms"), (f, 5, "chosen_position")]
+    assert str(caught.value).startswith("2 invalid response rows:\n  ")
+
+
 def test_simulate_command(tmp_path):
     rng = np.random.default_rng(5)
     truth = write_csv(tmp_path / "truth.csv", ["item_id", "score"], [[f"v{i}", rng.normal()] for i in range(50)])

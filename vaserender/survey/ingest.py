@@ -34,7 +34,7 @@ PAPER_COLUMNS = ("participant", "trial", "choice")
 MAX_ERRORS = 20
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Choice:
     """One answered trial."""
 
@@ -44,7 +44,7 @@ class Choice:
     chosen: int  # slot 0..3 (position A..D)
     response_ms: float | None
     attention: str | None  # the instructed position of an attention check, else None
-    source: str  # "file:line"
+    source: str  # "file, line 3"
     design_education: str = ""
 
     @property
@@ -52,8 +52,10 @@ class Choice:
         return None if self.attention is None else POSITIONS[self.chosen] == self.attention
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class Responses:
+    """What the response files hold: the answered trials, the warnings, and each file read."""
+
     choices: list[Choice] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     files: list[dict[str, Any]] = field(default_factory=list)
@@ -197,7 +199,8 @@ def _web_row(row, where, known, kit) -> Choice:
     recorded = row.get("attention_passed", "").lower()
     if attention is not None and recorded not in ("", "true", "false", "1", "0", "pass", "fail"):
         raise InputError(f"must be true or false, got {recorded!r}", field="attention_passed")
-    return Choice(participant, trial, items, slot, ms, attention, where, row.get("design_education", ""))
+    return Choice(participant=participant, trial=trial, items=items, chosen=slot, response_ms=ms, attention=attention,
+                  source=where, design_education=row.get("design_education", ""))
 
 
 def _paper_row(row, where, key, warnings) -> Choice | None:
@@ -211,8 +214,8 @@ def _paper_row(row, where, key, warnings) -> Choice | None:
         return None
     slot = _position(text, "choice")
     entry = key[trial]
-    return Choice(participant, trial, tuple(entry["items"]), slot, None, entry.get("attention") or None, where,
-                  row.get("design_education", ""))
+    return Choice(participant=participant, trial=trial, items=tuple(entry["items"]), chosen=slot, response_ms=None,
+                  attention=entry.get("attention") or None, source=where, design_education=row.get("design_education", ""))
 
 
 def screen_attention(responses: Responses, *, max_failed: int) -> tuple[list[Choice], dict[str, Any]]:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors, int_list, name_list
+from vaserender.cli.common import UsageError, int_list, name_list
 
 #: The GA baselines, as in :data:`vaserender.bench.diversity.BASELINES` (kept here so
 #: that ``--help`` needs no numerical imports).
@@ -29,7 +29,6 @@ BASELINES = ("population", "runs")
                    "population: top vases of one run; runs: the best vase of each of --count runs.")
 @click.option("--sheets", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Folder for a contact sheet of every set compared (seed, baseline, method).")
-@clean_errors
 def diversity(seeds: str, count: int, threshold: float, generations: int, emitter: str, descriptors: str | None,
               baselines: tuple[str, ...], sheets: Path | None) -> None:
     """Fitness and diversity of 10 vases: final-method GA against a MAP-Elites archive.

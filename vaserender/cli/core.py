@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors, int_list, name_list
+from vaserender.cli.common import UsageError, int_list, name_list
 from vaserender.cli.outputs import check_output, check_png, run_record_path, write_rows_and_picture
 
 OUTPUT = click.Path(dir_okay=False, writable=True, path_type=Path)
@@ -20,7 +20,6 @@ GA_ONLY = ("population", "children_per_parent", "generations", "gene_mutation", 
 @click.option("--seed", type=click.IntRange(0), required=True, help="Random seed (recorded in the output).")
 @click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL file, or Parquet if it ends in .parquet.")
 @click.option("--spanning", is_flag=True, help="Pick vases that spread over the standardised measures (from 200 x N random ones).")
-@clean_errors
 def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
     """Sample random vase genotypes (SPEC §1).
 
@@ -64,7 +63,6 @@ def sample(count: int, seed: int, output: Path, spanning: bool) -> None:
 @click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL or Parquet file of measures and scores.")
 @click.option("--weights", "weights_spec", default="final", show_default=True, help="Preset (first, final) or a JSON weights file.")
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None, help="Custom standardisation table (JSON); default: the shipped one.")
-@clean_errors
 def measure(genotype_file: Path, output: Path, weights_spec: str, standardisation: Path | None) -> None:
     """Measure vases: raw and standardised measures, style and orientation scores.
 
@@ -119,7 +117,6 @@ def measure(genotype_file: Path, output: Path, weights_spec: str, standardisatio
 @click.option("--iterations", type=click.IntRange(1, 1_000_000), default=None, help="map-elites: iterations [default: 60, i.e. 6000 evaluations].")
 @click.option("--sigma", type=click.FloatRange(0, min_open=True), default=None, help="map-elites: mutation step of the emitters [default: 0.1].")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, help="map-elites: also draw the archive heat map (PNG).")
-@clean_errors
 def evolve(method, weights_spec, seed, initial, standardisation, output, descriptors, cells, emitter, emitters,
            batch_size, iterations, sigma, plot, **options) -> None:
     """Evolve vases with the genetic algorithm of SPEC §6, or fill a MAP-Elites archive.
@@ -161,10 +158,9 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
         params = EvolutionParams(method=method, **options)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    try:
-        run = ga_run(seed, params=params, weights=weights, standardisation=table, initial=initial_genotypes)
-    except ValueError as err:
-        raise UsageError(str(err)) from None
+    if initial_genotypes is not None and len(initial_genotypes) != params.population:
+        raise UsageError(f"{initial}: holds {len(initial_genotypes)} vases but --population is {params.population}")
+    run = ga_run(seed, params=params, weights=weights, standardisation=table, initial=initial_genotypes)
     record = {**run.record, "initial": str(initial) if initial else None,
               "standardisation": _standardisation_source(standardisation), "output": output.name}
     record_path = run_record_path(output)
@@ -230,7 +226,6 @@ def _standardisation_source(path: Path | None) -> str:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Where to write the table (JSON).")
 @click.option("-n", "--count", type=click.IntRange(1000), default=100_000, show_default=True, help="Random genotypes (each measured in both orientations).")
 @click.option("--seed", type=click.IntRange(0), default=2012, show_default=True)
-@clean_errors
 def calibrate(output: Path, count: int, seed: int) -> None:
     """Recompute the standardisation table (mean and std of every measure).
 

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import clean_errors
 from vaserender.cli.outputs import check_output, check_png, write_rows_and_picture
 
 
@@ -19,7 +18,6 @@ from vaserender.cli.outputs import check_output, check_png, write_rows_and_pictu
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None)
 @click.option("--sheet", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Also draw a contact sheet of the picked vases (PNG).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSONL or Parquet of the picked vases, best first.")
-@clean_errors
 def select(vase_file: Path, count: int, threshold: float, weights_spec: str | None, invariant: bool,
            standardisation: Path | None, sheet: Path | None, output: Path) -> None:
     """Pick the K best mutually different vases, e.g. from a MAP-Elites archive.

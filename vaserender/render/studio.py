@@ -26,7 +26,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any, Mapping
 
-from vaserender.io import InputError
+from vaserender.errors import StudioError
 from vaserender.resources import scenes
 
 #: The catalogue shipped with vaserender, searched for studios by name last (after
@@ -40,10 +40,6 @@ BACKDROPS = ("cyclorama", "plain")
 ALPHAS = ("opaque", "object")
 SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 DENOISE = ("none", "fast", "balanced", "high")
-
-
-class StudioError(InputError):
-    """A studio or quality file is missing or invalid; the message names the file and key."""
 
 
 @dataclass(frozen=True)

@@ -2,22 +2,23 @@
 
 :func:`measures` takes a batch of genotypes and returns a dict of ``(n,)`` float64
 arrays, one per name in :data:`MEASURE_NAMES`, plus ``n_points``. Every value is
-finite for every valid genotype.
+finite for every valid genotype. :data:`MEASURE_VERSION` names the definition.
+
+Birkhoff's order (M1) follows SPEC: the points in height order with multiplicity (a
+node that is both a vertical tangent and an inflection appears twice, so the two
+copies form a width pair in H); ratios tested with a slack of :data:`TIE_SLACK`;
+H, V, HV and T each keep their own counters, one per distance (per tangent in T);
+tangents are the mean of the two raw edge vectors; the axis-crossing test runs over
+every point ``j``, including ``j = i``.
 
 Readings of SPEC that are **our choice**:
 
-* Geometric relations (Birkhoff order, product of distances, balance) use each
-  characteristic node once, even when it has two types; the count ``N`` used by the
-  complexity and ``few_points`` counts such a node twice, as SPEC §3 says.
-* Vertical distances for Birkhoff's V and HV run between any two characteristic
-  points; V pairs distance (j, i) with (i, k) for j < i < k, visited in
-  lexicographic order of (j, i, k). H, V and HV share one counter per length, in
-  that order; T has a counter per tangent. The axis-crossing part of T skips j = i.
-* A tangent is "vertical" (excluded from the parallel test) when it is within
-  ``ζ`` of the vertical; the tangent at an inner point is the mean of its two unit
-  edge vectors.
-* ``centre_of_mass`` uses "reaches half" with a relative tolerance of 1e-9, so a
-  cylinder reaches half at node 25 (of 1..50) and scores -1 on every platform.
+* Product of distances (M5) and balance (M8) use each characteristic node once.
+* V pairs distance (j, i) with (i, k) for j < i < k, visited in lexicographic order
+  of (j, i, k); HV visits width i with distance to each other point in index order.
+* A zero-length vertical distance (between the two copies of a double node) is in
+  no ratio, as division by zero gave in the original.
+* Angle tests (T) have no slack: their ties are not on a grid.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from itertools import combinations
 import numpy as np
 
 from vaserender.core.genotype import Genotypes
-from vaserender.core.points import RADIUS_TOLERANCE, TURN_TOLERANCE, CharacteristicPoints, characteristic_points, ordered_nodes
+from vaserender.core.points import ZERO_TOLERANCE, CharacteristicPoints, characteristic_points, edge_scale, ordered_nodes, turns
 from vaserender.core.profile import HEIGHT, MIN_RADIUS, Profiles, profiles
 
 GOLDEN = (1 + 5**0.5) / 2
@@ -37,6 +38,13 @@ RATIOS_MODIFIED = (1 / GOLDEN, 1.0, GOLDEN)
 RATIOS_ORIGINAL = (0.5, 1.0, 2.0)
 EPSILON = 0.1
 ZETA = 0.1
+#: Ratio tests count ties: ``|k l1 / l2 - 1| <= EPSILON + TIE_SLACK`` (SPEC M1).
+TIE_SLACK = 1e-9
+#: An inner node must be wider than both ends by more than this to count (M4).
+WIDTH_TOLERANCE = 1e-9
+#: Version of the measure definition. 1: the first release (shared Birkhoff counters,
+#: unit-edge tangents, centre of mass one node off). 2: SPEC as revised (issue 13).
+MEASURE_VERSION = 2
 
 STYLE_MEASURES = (
     "birkhoff_modified",
@@ -83,13 +91,17 @@ def profile_measures(
     pts = characteristic_points(profiles)
     r, h = profiles.radius, profiles.height
     n_points = pts.n_points.astype(np.float64)
+    # Birkhoff's order: every point with multiplicity; M5 and M8: each node once.
+    listed, listed_valid = pts.listed()
+    listed_width = np.take_along_axis(r, listed, axis=1)
+    listed_level = np.take_along_axis(h, listed, axis=1)
     index, valid = ordered_nodes(pts.any)
     width = np.take_along_axis(r, index, axis=1)
     level = np.take_along_axis(h, index, axis=1)
 
-    relations_golden = _length_relations(width, level, valid, RATIOS_MODIFIED, epsilon)
-    relations_half = _length_relations(width, level, valid, RATIOS_ORIGINAL, epsilon)
-    tangents = _tangent_relations(r, h, index, valid, zeta)
+    tangents = _tangent_relations(r, h, listed, listed_valid, zeta)
+    relations_golden = _length_relations(listed_width, listed_level, listed_valid, RATIOS_MODIFIED, epsilon).sum(axis=1)
+    relations_half = _length_relations(listed_width, listed_level, listed_valid, RATIOS_ORIGINAL, epsilon).sum(axis=1)
     curvature = _curvature(r, h)
     balance_weight = np.where(index >= 25, index - 24, -(25 - index)) * valid
     return {
@@ -110,14 +122,32 @@ def profile_measures(
     }
 
 
+def birkhoff_terms(
+    profiles: Profiles, *, ratios: tuple[float, ...], epsilon: float = EPSILON, zeta: float = ZETA
+) -> dict[str, np.ndarray]:
+    """Birkhoff's capped order terms of 50-node profiles: ``H, V, HV, T`` -> ``(n,)`` float.
+
+    ``O = H + V + HV + T`` (each already capped at 4, 4, 2, 4); ``ratios`` is
+    :data:`RATIOS_MODIFIED` or :data:`RATIOS_ORIGINAL`.
+    """
+    listed, valid = characteristic_points(profiles).listed()
+    r, h = profiles.radius, profiles.height
+    width, level = np.take_along_axis(r, listed, axis=1), np.take_along_axis(h, listed, axis=1)
+    lengths = _length_relations(width, level, valid, ratios, epsilon)
+    return {"H": lengths[:, 0], "V": lengths[:, 1], "HV": lengths[:, 2], "T": _tangent_relations(r, h, listed, valid, zeta)}
+
+
 def _in_ratio(a: np.ndarray, b: np.ndarray, ratios: tuple[float, ...], epsilon: float) -> np.ndarray:
-    """Elementwise: ``|k a / b - 1| <= epsilon`` for some ``k`` in ``ratios`` (b > 0)."""
-    with np.errstate(divide="ignore", invalid="ignore"):  # padded entries may be 0 / 0
+    """Elementwise: ``|k a / b - 1| <= epsilon`` (plus :data:`TIE_SLACK`) for some ``k`` in ``ratios``.
+
+    A zero ``b`` (a double node's zero distance, or padding) is in no ratio.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
         q = a / b
-    return np.logical_or.reduce([np.abs(k * q - 1) <= epsilon for k in ratios])
+    return np.logical_or.reduce([np.abs(k * q - 1) <= epsilon + TIE_SLACK for k in ratios])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class _RelationPlan:
     """Candidate relations in visiting order, each between two counted members.
 
@@ -148,7 +178,8 @@ def _plan(first: list[int], second: list[int], group: list[int]) -> _RelationPla
     segment_start = run_start[np.searchsorted(run_start, np.arange(2 * r), side="right") - 1]
     position = np.empty(2 * r, dtype=np.int64)
     position[order] = np.arange(2 * r)
-    return _RelationPlan(a, b, np.array(group), relation[order], segment_start, position[:r], position[r:])
+    return _RelationPlan(first=a, second=b, group=np.array(group), order=relation[order],
+                         segment_start=segment_start, at_first=position[:r], at_second=position[r:])
 
 
 def _independent(matched: np.ndarray, plan: _RelationPlan, groups: int) -> np.ndarray:
@@ -167,33 +198,35 @@ def _independent(matched: np.ndarray, plan: _RelationPlan, groups: int) -> np.nd
 
 @lru_cache(maxsize=32)
 def _length_plan(p: int) -> tuple[_RelationPlan, dict[str, np.ndarray]]:
-    """H, V and HV relations among ``p`` points, sharing one counter per length.
+    """H, V and HV relations among ``p`` points; each type has its own counters (SPEC M1).
 
-    Members: widths ``0..p-1``, then one per vertical distance ``(a, b)``, ``a < b``.
+    Members of type ``g``: widths ``g * s + (0..p-1)``, then one per vertical distance
+    ``(a, b)``, ``a < b``, so no counter is shared between types.
     """
     pairs = list(combinations(range(p), 2))
+    stride = p + len(pairs)
     distance = {pair: p + i for i, pair in enumerate(pairs)}
     first, second, group, idx = [], [], [], {k: [] for k in ("ha", "hb", "vj", "vi", "vk", "wi", "da", "db")}
     for a, b in pairs:  # H: two widths
         first.append(a), second.append(b), group.append(0)
         idx["ha"].append(a), idx["hb"].append(b)
     for j, i, k in combinations(range(p), 3):  # V: distance (j, i) with (i, k)
-        first.append(distance[j, i]), second.append(distance[i, k]), group.append(1)
+        first.append(stride + distance[j, i]), second.append(stride + distance[i, k]), group.append(1)
         idx["vj"].append(j), idx["vi"].append(i), idx["vk"].append(k)
     for i in range(p):  # HV: width i with a distance that starts or ends at i
         for other in range(p):
             if other != i:
                 key = (min(i, other), max(i, other))
-                first.append(i), second.append(distance[key]), group.append(2)
+                first.append(2 * stride + i), second.append(2 * stride + distance[key]), group.append(2)
                 idx["wi"].append(i), idx["da"].append(key[0]), idx["db"].append(key[1])
     return _plan(first, second, group), {k: np.array(v, dtype=np.int64) for k, v in idx.items()}
 
 
 def _length_relations(width, level, valid, ratios, epsilon) -> np.ndarray:
-    """``min(H,4) + min(V,4) + min(HV,2)`` for each vase; inputs ``(n, p)``."""
+    """``(n, 3)``: ``min(H,4), min(V,4), min(HV,2)`` for each vase; inputs ``(n, p)``."""
     n, p = width.shape
     if p < 2:
-        return np.zeros(n)
+        return np.zeros((n, 3))
     plan, i = _length_plan(p)
     h_match = valid[:, i["ha"]] & valid[:, i["hb"]] & _in_ratio(width[:, i["ha"]], width[:, i["hb"]], ratios, epsilon)
     v_ok = valid[:, i["vj"]] & valid[:, i["vi"]] & valid[:, i["vk"]]
@@ -201,7 +234,7 @@ def _length_relations(width, level, valid, ratios, epsilon) -> np.ndarray:
     hv_ok = valid[:, i["da"]] & valid[:, i["db"]]
     hv_match = hv_ok & _in_ratio(width[:, i["wi"]], level[:, i["db"]] - level[:, i["da"]], ratios, epsilon)
     counts = _independent(np.concatenate([h_match, v_match, hv_match], axis=1), plan, 3)
-    return (np.minimum(counts, [4, 4, 2]).sum(axis=1)).astype(np.float64)
+    return np.minimum(counts, [4, 4, 2]).astype(np.float64)
 
 
 @lru_cache(maxsize=32)
@@ -215,15 +248,13 @@ def _tangent_relations(r, h, index, valid, zeta) -> np.ndarray:
     """``min(T, 4)``: parallel/perpendicular tangent pairs plus axis crossings; ``(n,)``."""
     n, m = r.shape
     p = index.shape[1]
-    dr, dh = np.diff(r, axis=1), np.diff(h, axis=1)
-    length = np.hypot(dr, dh)
-    ur, uh = dr / length, dh / length  # unit edges, (n, m-1)
+    dr, dh = np.diff(r, axis=1), np.diff(h, axis=1)  # raw edges, (n, m-1)
     lower = np.maximum(index - 1, 0)  # edge below each point (the end edge at node 0)
     upper = np.minimum(index, m - 2)  # edge above (the end edge at the rim)
     inner = (index > 0) & (index < m - 1)
     take = lambda a, i: np.take_along_axis(a, i, axis=1)  # noqa: E731
-    tr = np.where(inner, (take(ur, lower) + take(ur, upper)) / 2, np.where(index == 0, take(ur, upper), take(ur, lower)))
-    th = np.where(inner, (take(uh, lower) + take(uh, upper)) / 2, np.where(index == 0, take(uh, upper), take(uh, lower)))
+    tr = np.where(inner, (take(dr, lower) + take(dr, upper)) / 2, np.where(index == 0, take(dr, upper), take(dr, lower)))
+    th = np.where(inner, (take(dh, lower) + take(dh, upper)) / 2, np.where(index == 0, take(dh, upper), take(dh, lower)))
     norm = np.hypot(tr, th)
     tr, th = tr / norm, th / norm  # (n, p) unit tangents
     vertical = np.abs(tr) <= np.sin(zeta)  # within zeta of the height axis
@@ -241,11 +272,11 @@ def _tangent_relations(r, h, index, valid, zeta) -> np.ndarray:
 
     width = np.take_along_axis(r, index, axis=1)
     level = np.take_along_axis(h, index, axis=1)
-    # From the axis at the height of point j to point i: (width_i, level_i - level_j).
+    # From the axis at the height of point j to point i: (width_i, level_i - level_j), every j.
     rise = level[:, :, None] - level[:, None, :]
     cos = (tr[:, :, None] * width[:, :, None] + th[:, :, None] * rise) / np.hypot(width[:, :, None], rise)
     crossing = np.abs(cos) >= cos_zeta
-    crossing &= valid[:, :, None] & valid[:, None, :] & ~np.eye(p, dtype=bool)[None]
+    crossing &= valid[:, :, None] & valid[:, None, :]
     return np.minimum(pairs + crossing.sum(axis=(1, 2)), 4).astype(np.float64)
 
 
@@ -253,9 +284,10 @@ def _curvature(r: np.ndarray, h: np.ndarray) -> np.ndarray:
     """``(n, m-2)`` signed discrete curvature at inner nodes, ``2 sin θ / |a + b|``."""
     dr, dh = np.diff(r, axis=1), np.diff(h, axis=1)
     length = np.hypot(dr, dh)
-    cross = dr[:, :-1] * dh[:, 1:] - dh[:, :-1] * dr[:, 1:]
+    cross = turns(dr, dh)
     chord = np.hypot(dr[:, :-1] + dr[:, 1:], dh[:, :-1] + dh[:, 1:])
-    cross = np.where(np.abs(cross) <= TURN_TOLERANCE, 0.0, cross)  # rounding on a straight run
+    # Rounding on a straight run has no sign (the same zero test as the points, SPEC §3).
+    cross = np.where(np.abs(cross) <= ZERO_TOLERANCE * edge_scale(dr, dh) ** 2, 0.0, cross)
     return 2 * cross / (length[:, :-1] * length[:, 1:] * chord)
 
 
@@ -274,7 +306,7 @@ def _inflection_spacing(h: np.ndarray, pts: CharacteristicPoints, height: float)
 def _max_width_inside(r: np.ndarray) -> np.ndarray:
     """1 where an inner node is wider than both ends (beyond rounding), else 0."""
     ends = np.maximum(r[:, 0], r[:, -1])
-    return (r[:, 1:-1].max(axis=1) > ends + RADIUS_TOLERANCE).astype(np.float64)
+    return (r[:, 1:-1].max(axis=1) > ends + WIDTH_TOLERANCE).astype(np.float64)
 
 
 def _product_of_distances(width, level, valid) -> np.ndarray:
@@ -300,12 +332,11 @@ def _end_angles(r: np.ndarray, h: np.ndarray) -> np.ndarray:
 
 
 def _centre_of_mass(r: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """``(k* - 1) - 25`` with ``k*`` the first node (1-based) holding half the volume."""
-    dh = np.diff(h, axis=1)
-    pad = np.zeros((h.shape[0], 1))
-    span = np.concatenate([pad, dh], axis=1) + np.concatenate([dh, pad], axis=1)
-    volume = np.pi * r**2 * span / 2
-    cumulative = np.cumsum(volume, axis=1)
-    half = cumulative[:, -1:] / 2
-    first = np.argmax(cumulative >= half * (1 - 1e-9), axis=1)  # 0-based k* - 1
+    """M9 = ``(f* - 1) - 25``, ``f*`` the first node (1-based) with ``V(f*) >= V_total / 2``.
+
+    ``V(f)`` is the trapezium-rule volume from node 1 up to node ``f``; ``(n,)``.
+    """
+    slab = np.pi * (r[:, :-1] ** 2 + r[:, 1:] ** 2) * np.diff(h, axis=1) / 2  # (n, m-1)
+    below = np.concatenate([np.zeros((r.shape[0], 1)), np.cumsum(slab, axis=1)], axis=1)  # V(1..m)
+    first = np.argmax(below >= below[:, -1:] / 2, axis=1)  # 0-based f*, i.e. f* - 1
     return (first - 25).astype(np.float64)

@@ -3,11 +3,19 @@
 All functions take 50-node profiles, arrays of shape ``(n, 50)``, and return
 per-node arrays of the same shape.
 
-Zero differences (**our choice**): an edge whose radius change, or a node whose
-turn, is within a small tolerance of 0 has no sign and is skipped; a point is
-placed where the sign differs from the last non-zero sign earlier in the same
-segment. So a cylinder or a cone has only its two end points, and rounding noise
-on a straight run never creates points.
+Zero differences (SPEC §3): an edge's radius change, or a node's turn, that is within
+:data:`ZERO_TOLERANCE` of 0 has no sign and is skipped; each signed edge (turn) is
+compared with the next signed one in the same segment, and a change between signed
+entries ``a < b`` is one point, placed by ``a``: a vertical tangent at the node after
+edge ``a``, an inflection at the node of turn ``a``. So a cylinder or a cone has only
+its two end points, an exactly symmetric waist is one vertical tangent, and rounding
+noise on a straight run never creates points.
+
+**Our choice**: SPEC's "within 1e-10 relative to the largest" is read against the
+vase's scale, not against the largest difference (on a cylinder every difference is
+rounding noise, so the largest one is noise too): a radius change is zero when
+``|dR| <= 1e-10 * L`` and a turn when ``|cross| <= 1e-10 * L**2``, with ``L`` the
+vase's longest edge.
 """
 
 from __future__ import annotations
@@ -18,13 +26,11 @@ import numpy as np
 
 from vaserender.core.profile import Profiles
 
-#: |dR| at or below this is "no change of radius" (model units).
-RADIUS_TOLERANCE = 1e-9
-#: |cross| at or below this is "no turn" (model units squared).
-TURN_TOLERANCE = 1e-12
+#: Relative size below which a radius change or a turn has no sign (SPEC §3).
+ZERO_TOLERANCE = 1e-10
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class CharacteristicPoints:
     """Per-node point types, each ``(n, 50)`` bool; ``count`` is their sum (int).
 
@@ -38,6 +44,7 @@ class CharacteristicPoints:
 
     @property
     def count(self) -> np.ndarray:
+        """``(n, 50)`` int: how many point types each node has."""
         return (
             self.end.astype(np.int64)
             + self.vertical_tangent
@@ -55,29 +62,57 @@ class CharacteristicPoints:
         """``(n, 50)`` bool: the node is a characteristic point of any type."""
         return self.end | self.vertical_tangent | self.inflection | self.corner
 
+    def listed(self) -> tuple[np.ndarray, np.ndarray]:
+        """The points in height order with multiplicity, as :func:`ordered_nodes` returns them.
 
-def _sign(values: np.ndarray, tolerance: float) -> np.ndarray:
+        A node of two types appears twice, as in the original's one list of points
+        that feeds both ``N`` and Birkhoff's order (SPEC §3). Returns ``(index, valid)``,
+        each ``(n, p)`` with ``p`` the largest ``N`` of the batch.
+        """
+        count = self.count
+        slots = max(int(count.max()) if count.size else 0, 1)
+        n, m = count.shape
+        mask = (np.arange(slots)[None, None, :] < count[:, :, None]).reshape(n, m * slots)
+        index, valid = ordered_nodes(mask)
+        return index // slots, valid
+
+
+def edge_scale(dr: np.ndarray, dh: np.ndarray) -> np.ndarray:
+    """``(n, 1)`` the longest edge of each vase, the scale of :data:`ZERO_TOLERANCE`."""
+    return np.hypot(dr, dh).max(axis=1, keepdims=True)
+
+
+def turns(dr: np.ndarray, dh: np.ndarray) -> np.ndarray:
+    """``(n, m-2)`` ``cross_k = dR_k dH_{k+1} - dH_k dR_{k+1}``, the turn at inner node ``k+1``."""
+    return dr[:, :-1] * dh[:, 1:] - dh[:, :-1] * dr[:, 1:]
+
+
+def _sign(values: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
     return np.where(np.abs(values) <= tolerance, 0, np.sign(values)).astype(np.int8)
 
 
-def _sign_changes(sign: np.ndarray, segment: np.ndarray, allowed: np.ndarray) -> np.ndarray:
-    """True at entries whose non-zero sign differs from the previous non-zero one in the same segment.
+def _sign_changes(sign: np.ndarray, segment: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed entries ``a`` whose sign differs from the next signed entry ``b`` of the same segment.
 
     Args:
         sign: ``(n, k)`` signs in {-1, 0, 1}.
         segment: ``(n, k)`` segment index of each entry.
         allowed: ``(n, k)`` entries that may take part at all.
+
+    Returns:
+        ``(rows, a)``: one pair of int arrays, an entry per change.
     """
     live = allowed & (sign != 0)
     k = sign.shape[1]
     index = np.where(live, np.arange(k), -1)
     last = np.maximum.accumulate(index, axis=1)
     previous = np.concatenate([np.full((sign.shape[0], 1), -1), last[:, :-1]], axis=1)
-    has_previous = previous >= 0
     prev_clipped = np.maximum(previous, 0)
     prev_sign = np.take_along_axis(sign, prev_clipped, axis=1)
     prev_segment = np.take_along_axis(segment, prev_clipped, axis=1)
-    return live & has_previous & (prev_segment == segment) & (prev_sign != sign)
+    change = live & (previous >= 0) & (prev_segment == segment) & (prev_sign != sign)
+    rows, b = np.nonzero(change)
+    return rows, previous[rows, b]
 
 
 def characteristic_points(profiles: Profiles) -> CharacteristicPoints:
@@ -88,24 +123,25 @@ def characteristic_points(profiles: Profiles) -> CharacteristicPoints:
     n, m = r.shape
     dr = np.diff(r, axis=1)
     dh = np.diff(h, axis=1)
+    scale = edge_scale(dr, dh)
     curved = profiles.edge_degree >= 2  # (n, m-1): edge lies in a segment of > 2 control points
     edge_segment = np.cumsum(corner[:, : m - 1], axis=1)  # corners at or below an edge's start node
 
-    # Vertical tangent at node e (start of edge e) when dR changes sign.
-    changes = _sign_changes(_sign(dr, RADIUS_TOLERANCE), edge_segment, curved)
+    # Vertical tangent where dR changes sign: at the node after the last signed edge a.
+    rows, a = _sign_changes(_sign(dr, ZERO_TOLERANCE * scale), edge_segment, curved)
     vertical = np.zeros((n, m), dtype=bool)
-    vertical[:, : m - 1] = changes
+    vertical[rows, a + 1] = True
 
-    # Turn at inner node j from edges j-1 and j; inflection at node j-1 when its sign changes.
-    cross = dr[:, :-1] * dh[:, 1:] - dh[:, :-1] * dr[:, 1:]  # (n, m-2), node j = index + 1
+    # Turn k sits at inner node k + 1; an inflection where it changes sign, at the last signed turn.
     inner_ok = curved[:, 1:] & ~corner[:, 1 : m - 1]
-    flips = _sign_changes(_sign(cross, TURN_TOLERANCE), edge_segment[:, 1:], inner_ok)
+    cross = _sign(turns(dr, dh), ZERO_TOLERANCE * scale**2)
+    rows, a = _sign_changes(cross, edge_segment[:, 1:], inner_ok)
     inflection = np.zeros((n, m), dtype=bool)
-    inflection[:, : m - 2] = flips  # turn at node j -> point at node j - 1
+    inflection[rows, a + 1] = True
 
     end = np.zeros((n, m), dtype=bool)
     end[:, [0, m - 1]] = True
-    return CharacteristicPoints(end, vertical, inflection, corner.copy())
+    return CharacteristicPoints(end=end, vertical_tangent=vertical, inflection=inflection, corner=corner.copy())
 
 
 def ordered_nodes(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

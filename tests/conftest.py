@@ -11,7 +11,7 @@ from vaserender.core.genotype import Genotypes  # noqa: E402
 
 def make(x, breaks=(0, 0, 0)) -> Genotypes:
     """One genotype from plain lists."""
-    return Genotypes(np.array([x], dtype=float), np.array([breaks]))
+    return Genotypes(x=np.array([x], dtype=float), breaks=np.array([breaks]))
 
 
 @pytest.fixture

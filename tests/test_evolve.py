@@ -64,8 +64,8 @@ def test_final_method_orientation_correction_favours_positive_orientation_scores
 
 def test_crossover_splices_low_and_high_genes():
     rng = np.random.default_rng(0)
-    one = Genotypes(np.zeros((500, 5)), np.tile([5, 20, 40], (500, 1)))
-    two = Genotypes(np.ones((500, 5)), np.zeros((500, 3), int))
+    one = Genotypes(x=np.zeros((500, 5)), breaks=np.tile([5, 20, 40], (500, 1)))
+    two = Genotypes(x=np.ones((500, 5)), breaks=np.zeros((500, 3), int))
     child = crossover(rng, one, two)
     from_one = child.x == 0
     # From parent 1 exactly where u*g > 1.5: a suffix of the genes.

@@ -13,7 +13,7 @@ def genotypes_strategy(max_size=8):
     brk = [st.one_of(st.just(0), st.integers(int(lo), int(hi))) for lo, hi in zip(BREAK_LOW, BREAK_HIGH)]
     one = st.tuples(st.lists(gene, min_size=5, max_size=5), st.tuples(*brk))
     return st.lists(one, min_size=1, max_size=max_size).map(
-        lambda rows: Genotypes(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
+        lambda rows: Genotypes(x=np.array([r[0] for r in rows]), breaks=np.array([r[1] for r in rows]))
     )
 
 
@@ -78,8 +78,13 @@ def test_from_records_names_record_and_field(record, message):
 
 def test_array_validation():
     with pytest.raises(GenotypeError, match="shape"):
-        Genotypes(np.zeros((2, 4)), np.zeros((2, 3), int))
+        Genotypes(x=np.zeros((2, 4)), breaks=np.zeros((2, 3), int))
     with pytest.raises(GenotypeError, match=r"genotype 1: field 'x\[3\]' must be finite"):
-        Genotypes(np.array([[0.0] * 5, [0, 0, 0, np.inf, 0]]), np.zeros((2, 3), int))
+        Genotypes(x=np.array([[0.0] * 5, [0, 0, 0, np.inf, 0]]), breaks=np.zeros((2, 3), int))
     with pytest.raises(GenotypeError, match=r"genotype 0: field 'breaks\[2\]' = 50"):
-        Genotypes(np.zeros((1, 5)), np.array([[0, 0, 50]]))
+        Genotypes(x=np.zeros((1, 5)), breaks=np.array([[0, 0, 50]]))
+
+
+def test_genotypes_are_built_by_keyword():
+    with pytest.raises(TypeError):
+        Genotypes(np.zeros((1, 5)), np.zeros((1, 3), int))

@@ -1,15 +1,22 @@
+import json
 import math
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from hypothesis import given, settings
 from scipy.stats import chi2_contingency
 
 import reference_measures as ref
+from vaserender.cli import main
+from vaserender.core.calibration import DEFAULT_COUNT, DEFAULT_SEED, standardisation_table, viable_sample
 from vaserender.core.genotype import Genotypes, sample
-from vaserender.core.measures import MEASURE_NAMES, RATIOS_ORIGINAL, birkhoff_terms, measures, profile_measures
+from vaserender.core.measures import (MEASURE_NAMES, MEASURE_VERSION, ORIENTATION_MEASURES, RATIOS_ORIGINAL,
+                                      birkhoff_terms, measures, profile_measures)
 from vaserender.core.points import CharacteristicPoints, characteristic_points
 from vaserender.core.profile import Profiles, profiles
+from vaserender.core.scores import WeightsError, standardisation_from_mapping
+from vaserender.io import STANDARDISATION_FILE, load_standardisation
 
 from conftest import make
 from test_genotype import genotypes_strategy
@@ -235,7 +242,8 @@ def test_n_distribution_matches_the_original_thirty_forms():
     # 2,000 random smooth vases against the original's 30, as a 2 x 4 contingency table. N is
     # pooled into {<=3}, {4}, {5}, {>=6} so that every expected count in the original's row is
     # at least 4 (with 30 forms, N = 2 and N = 7 alone expect under 2). At the 5 % level the
-    # test rejects "both samples come from one distribution"; with this seed p = 0.47.
+    # test rejects "both samples come from one distribution"; with this seed p = 0.55
+    # (ours: 498, 326, 856, 320).
     rng = np.random.default_rng(2012)
     g = Genotypes(x=rng.standard_normal((2000, 5)), breaks=np.zeros((2000, 3), np.int64))
     n = measures(g)["n_points"]
@@ -244,3 +252,37 @@ def test_n_distribution_matches_the_original_thirty_forms():
     statistic, p, dof, expected = chi2_contingency([ours, theirs])
     assert dof == 3 and expected[1].min() >= 4
     assert p > 0.05, (ours, p)
+
+
+def test_shipped_standardisation_is_the_output_of_calibrate(tmp_path):
+    out = tmp_path / "table.json"
+    result = CliRunner().invoke(main, ["calibrate", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    fresh, shipped = json.loads(out.read_text()), json.loads(STANDARDISATION_FILE.read_text())
+    fresh.pop("software"), shipped.pop("software")
+    assert fresh == shipped
+    table = load_standardisation()
+    assert table.measure_version == MEASURE_VERSION == 2
+    assert table.info["seed"] == DEFAULT_SEED and table.info["genotypes"] == DEFAULT_COUNT
+
+
+def test_standardisation_table_over_viable_vases_in_both_views():
+    table = standardisation_table(count=2000, seed=5)
+    g, drawn = viable_sample(np.random.default_rng(5), 2000)
+    assert len(g) == 2000 and (profiles(g).max_radius <= 2).all() and drawn == table.info["drawn"] > 2000
+    raw = measures(g)
+    for k in MEASURE_NAMES:
+        if k in ORIENTATION_MEASURES:  # the inverted view negates: mean 0, std the root mean square
+            assert table.mean[k] == 0.0
+            assert table.std[k] == pytest.approx(np.sqrt(np.mean(raw[k] ** 2)), rel=1e-12), k
+        else:  # the inverted view repeats the style values
+            assert table.mean[k] == pytest.approx(raw[k].mean(), rel=1e-12), k
+            assert table.std[k] == pytest.approx(raw[k].std() or 1.0, rel=1e-12), k
+
+
+def test_standardisation_knows_its_measure_version():
+    entry = {k: {"mean": 0.0, "std": 1.0} for k in MEASURE_NAMES}
+    assert standardisation_from_mapping({"measures": entry}, name="old").measure_version == 1
+    assert standardisation_from_mapping({"measure_version": 2, "measures": entry}, name="new").measure_version == 2
+    with pytest.raises(WeightsError, match="measure_version"):
+        standardisation_from_mapping({"measure_version": "2", "measures": entry}, name="bad")

@@ -26,7 +26,7 @@ from vaserender.core.profile import PRINT_MIN_RADIUS, profiles
 
 
 def one(x, breaks=(0, 0, 0)) -> Genotypes:
-    return Genotypes(np.array([x], dtype=float), np.array([breaks]))
+    return Genotypes(x=np.array([x], dtype=float), breaks=np.array([breaks]))
 
 
 CYLINDER = one([1.0, 1.0, 1.0, 1.0, 1.0])

@@ -18,7 +18,7 @@ from vaserender.io import write_records
 
 @pytest.fixture()
 def vases(tmp_path):
-    g = Genotypes.concatenate([sample(np.random.default_rng(4), 2), Genotypes(np.ones((1, 5)), np.array([[0, 25, 0]]))])
+    g = Genotypes.concatenate([sample(np.random.default_rng(4), 2), Genotypes(x=np.ones((1, 5)), breaks=np.array([[0, 25, 0]]))])
     path = tmp_path / "vases.jsonl"
     write_records(path, g.records())
     return path, g.ids()

@@ -65,3 +65,9 @@ def test_profile_flip_matches_flipped_genotype():
     g = make([0.2, 1.1, -0.4, 0.9, -1.3], (7, 0, 44))
     assert np.allclose(profiles(g).flip().radius, profiles(g.flip()).radius)
     assert np.allclose(profiles(g).flip().height, profiles(g.flip()).height)
+
+
+def test_profiles_are_built_by_keyword():
+    p = profiles(make([0, 1, 2, 1, 0]))
+    with pytest.raises(TypeError):
+        type(p)(p.radius, p.height, p.corner, p.edge_degree, 1)

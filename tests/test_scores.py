@@ -6,7 +6,8 @@ import pytest
 from vaserender import io
 from vaserender.core.evaluate import assess
 from vaserender.core.genotype import sample
-from vaserender.core.measures import MEASURE_NAMES, measures
+from vaserender.core.measures import MEASURE_NAMES, MEASURE_VERSION, ORIENTATION_MEASURES, measures
+from vaserender.core.profile import profiles
 from vaserender.core.scores import FINAL, FIRST, Weights, WeightsError, constrained, orientation_score, style_score
 
 from conftest import make
@@ -21,11 +22,11 @@ def test_presets_hold_the_published_tables():
 
 def test_unknown_or_bad_weights_are_rejected():
     with pytest.raises(WeightsError, match="unknown measure 'beauty'"):
-        Weights({"beauty": 1.0})
+        Weights(values={"beauty": 1.0})
     with pytest.raises(WeightsError, match="must be finite"):
-        Weights({"smoothness": float("nan")})
+        Weights(values={"smoothness": float("nan")})
     with pytest.raises(WeightsError, match="must be a number"):
-        Weights({"smoothness": "high"})
+        Weights(values={"smoothness": "high"})
 
 
 def test_weights_file_round_trip(tmp_path):
@@ -42,10 +43,11 @@ def test_weights_file_round_trip(tmp_path):
 
 def test_shipped_standardisation_matches_a_fresh_sample():
     table = io.load_standardisation()
-    assert table.info["genotypes"] == 100_000 and table.info["orientations"] == "both"
-    g = sample(np.random.default_rng(99), 20_000)
+    assert table.info["genotypes"] == 100_000 and table.measure_version == MEASURE_VERSION
+    g = sample(np.random.default_rng(99), 40_000)
+    g = g[profiles(g).max_radius <= 2]  # SPEC: over vases within the radius limit, both views
     raw = measures(g)
-    raw_flip = measures(g.flip())
+    raw_flip = {k: -v if k in ORIENTATION_MEASURES else v for k, v in raw.items()}
     for k in MEASURE_NAMES:
         both = np.concatenate([raw[k], raw_flip[k]])
         assert both.mean() == pytest.approx(table.mean[k], abs=0.05 * table.std[k]), k

@@ -217,7 +217,7 @@ def load_weights(spec: str) -> "Weights":
 
 
 #: The standardisation table shipped with vaserender (see ``vaserender calibrate``).
-STANDARDISATION_FILE = Path(__file__).with_name("data") / "standardisation-v1.json"
+STANDARDISATION_FILE = Path(__file__).with_name("resources") / "standardisation-v2.json"
 
 
 def load_standardisation(path: str | os.PathLike | None = None) -> "Standardisation":

@@ -203,34 +203,27 @@ def run_record_path(output: Path) -> Path:
 
 @click.command()
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Where to write the table (JSON).")
-@click.option("-n", "--count", type=click.IntRange(1000), default=100_000, show_default=True, help="Random genotypes (each measured in both orientations).")
+@click.option("-n", "--count", type=click.IntRange(1000), default=100_000, show_default=True,
+              help="Random genotypes within the radius limit (each counted in both views).")
 @click.option("--seed", type=click.IntRange(0), default=2012, show_default=True)
 @clean_errors
 def calibrate(output: Path, count: int, seed: int) -> None:
-    """Recompute the standardisation table (mean and std of every measure).
+    """Recompute the standardisation table (mean and std of every measure, SPEC §4).
 
-    The shipped table is the default output of this command; regenerate it with:
+    Over the first N random genotypes whose widest radius is at most 2, each counted
+    upright and inverted (same style values, negated orientation values). The shipped
+    table is this command's output with its defaults:
 
     \b
-      vaserender calibrate -o vaserender/data/standardisation-v1.json
+      vaserender calibrate -o vaserender/resources/standardisation-v2.json
     """
-    import numpy as np
+    import dataclasses
 
-    from vaserender.core import genotype
     from vaserender import io
-    from vaserender.core.measures import measures
-    from vaserender.core.scores import fit_standardisation
+    from vaserender.core.calibration import standardisation_table
 
-    g = genotype.sample(np.random.default_rng(seed), count)
-    both = genotype.Genotypes.concatenate([g, g.flip()])
-    raw = measures(both)
-    info = {
-        "version": 1,
-        "description": "mean and std of each measure over random genotypes, both orientations",
-        "genotypes": count,
-        "orientations": "both",
-        "seed": seed,
-        "software": io.software_versions(),
-    }
-    io.write_json(output, fit_standardisation(raw, info).to_dict())
-    click.echo(f"wrote the standardisation of {2 * count} vases to {output}")
+    table = standardisation_table(count=count, seed=seed)
+    table = dataclasses.replace(table, info={**table.info, "software": io.software_versions()})
+    io.write_json(output, table.to_dict())
+    click.echo(f"wrote the standardisation (measure version {table.measure_version}) of {count} viable vases, "
+               f"{table.info['drawn']} drawn, to {output}")

@@ -26,7 +26,7 @@ BREAK_HIGH = BREAK_LOW + BREAK_SPAN
 BREAK_PROBABILITY = 0.2
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Genotypes:
     """A validated batch of genotypes.
 
@@ -81,7 +81,7 @@ class Genotypes:
         """Select rows with a slice, an index array or a boolean mask."""
         if isinstance(index, (int, np.integer)):
             index = [index]
-        return Genotypes(self.x[index], self.breaks[index])
+        return Genotypes(x=self.x[index], breaks=self.breaks[index])
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Genotypes):
@@ -96,7 +96,7 @@ class Genotypes:
     def flip(self) -> "Genotypes":
         """Turn every vase upside down (reverse genes, mirror breaks ``b -> 51 - b``)."""
         mirrored = np.where(self.breaks != 0, 51 - self.breaks, 0)
-        return Genotypes(self.x[:, ::-1], mirrored[:, ::-1])
+        return Genotypes(x=self.x[:, ::-1], breaks=mirrored[:, ::-1])
 
     def ids(self) -> list[str]:
         """Stable content ids: a 12-hex-digit hash of the genes (rounded to 1e-12) and breaks."""
@@ -115,12 +115,12 @@ class Genotypes:
         if not parts:
             return empty()
         return Genotypes(
-            np.concatenate([p.x for p in parts]), np.concatenate([p.breaks for p in parts])
+            x=np.concatenate([p.x for p in parts]), breaks=np.concatenate([p.breaks for p in parts])
         )
 
 
 def empty() -> Genotypes:
-    return Genotypes(np.zeros((0, N_GENES)), np.zeros((0, N_BREAKS), dtype=np.int64))
+    return Genotypes(x=np.zeros((0, N_GENES)), breaks=np.zeros((0, N_BREAKS), dtype=np.int64))
 
 
 def _is_integral(a: np.ndarray) -> np.ndarray:
@@ -146,7 +146,7 @@ def sample(rng: np.random.Generator, n: int) -> Genotypes:
     x = rng.standard_normal((n, N_GENES))
     present = rng.random((n, N_BREAKS)) < BREAK_PROBABILITY
     breaks = random_break_values(rng, (n, N_BREAKS))
-    return Genotypes(x, np.where(present, breaks, 0))
+    return Genotypes(x=x, breaks=np.where(present, breaks, 0))
 
 
 def random_break_values(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
@@ -169,7 +169,7 @@ def from_records(records: Iterable[Mapping[str, Any]], *, where: str = "record")
     if not xs:
         return empty()
     try:
-        return Genotypes(np.array(xs, dtype=np.float64), np.array(bs, dtype=np.int64))
+        return Genotypes(x=np.array(xs, dtype=np.float64), breaks=np.array(bs, dtype=np.int64))
     except GenotypeError as err:  # re-label the row index with the caller's words
         msg = str(err)
         if msg.startswith("genotype "):

@@ -28,7 +28,7 @@ PRINT_MIN_RADIUS = 0.75
 _BINOMIAL = np.array([[1, 0, 0, 0, 0], [1, 1, 0, 0, 0], [1, 2, 1, 0, 0], [1, 3, 3, 1, 0], [1, 4, 6, 4, 1]], dtype=np.float64)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Profiles:
     """Sampled outlines of a batch of vases (model units; base at height 0).
 
@@ -58,11 +58,11 @@ class Profiles:
     def flip(self, total_height: float = HEIGHT) -> "Profiles":
         """The same outlines upside down (node order reversed, heights mirrored)."""
         return Profiles(
-            self.radius[:, ::-1].copy(),
-            total_height - self.height[:, ::-1],
-            self.corner[:, ::-1].copy(),
-            self.edge_degree[:, ::-1].copy(),
-            self.subdivisions,
+            radius=self.radius[:, ::-1].copy(),
+            height=total_height - self.height[:, ::-1],
+            corner=self.corner[:, ::-1].copy(),
+            edge_degree=self.edge_degree[:, ::-1].copy(),
+            subdivisions=self.subdivisions,
         )
 
 
@@ -129,7 +129,8 @@ def profiles(
     radius = np.einsum("nmk,nk->nm", basis[which], genotypes.x)
     radius = radius - radius.min(axis=1, keepdims=True) + min_radius
     return Profiles(
-        radius, z_pattern[which], corner_pattern[which], degree_pattern[which], subdivisions
+        radius=radius, height=z_pattern[which], corner=corner_pattern[which],
+        edge_degree=degree_pattern[which], subdivisions=subdivisions,
     )
 
 
@@ -183,7 +184,7 @@ def _pattern_basis(
         exponent = np.where(used, degree - i, 0)
         weight = np.where(used, _BINOMIAL[degree, i] * (1.0 - t) ** exponent * t**i, 0.0)
         np.add.at(basis, (rows, cols, np.minimum(cp0 + i, N_GENES - 1)), weight)
-    z_control = control_points(Genotypes(np.zeros((u, N_GENES)), breaks), height=height)[1]
+    z_control = control_points(Genotypes(x=np.zeros((u, N_GENES)), breaks=breaks), height=height)[1]
     z = np.einsum("umk,uk->um", basis, z_control)
 
     corner = np.zeros((u, m), dtype=bool)

@@ -25,7 +25,7 @@ class WeightsError(VaserenderError):
     """A weight table is invalid; the message names the key."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Weights:
     """A weight per measure name (missing names weigh 0)."""
 
@@ -50,7 +50,7 @@ class Weights:
         return self.values.get(key, 0.0)
 
     def replace(self, **changes: float) -> "Weights":
-        return Weights({**self.values, **changes}, name=self.name)
+        return Weights(values={**self.values, **changes}, name=self.name)
 
     def to_dict(self) -> dict[str, float]:
         return dict(self.values)
@@ -58,7 +58,7 @@ class Weights:
 
 #: Table A, the first global measure (SPEC §5).
 FIRST = Weights(
-    {
+    values={
         "birkhoff_modified": 0.0486,
         "curvature_signed": 0.0,
         "inflection_spacing": 0.1628,
@@ -73,7 +73,7 @@ FIRST = Weights(
 )
 #: Table B, the final measure (SPEC §5); ``few_points`` is drawn per evolution run.
 FINAL = Weights(
-    {
+    values={
         "birkhoff_original": 0.2082,
         "curvature_abs": 0.0916,
         "inflection_spacing": 0.1628,
@@ -95,16 +95,25 @@ def weights_from_mapping(data: Any, *, name: str) -> Weights:
         raise WeightsError(f"weights {name!r} must be a JSON object of measure name -> number")
     if "weights" in data and isinstance(data["weights"], Mapping):  # a run record or fit output
         data = data["weights"]
-    return Weights(dict(data), name=name)
+    return Weights(values=dict(data), name=name)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Standardisation:
-    """Per-measure mean and standard deviation used to standardise raw measures."""
+    """Per-measure mean and standard deviation used to standardise raw measures.
+
+    ``info`` describes the table; its ``measure_version`` names the measure definition
+    the table was computed with (a table without one predates the key: version 1).
+    """
 
     mean: Mapping[str, float]
     std: Mapping[str, float]
     info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def measure_version(self) -> int:
+        """Version of the measure definition (:data:`~vaserender.core.measures.MEASURE_VERSION`) of this table."""
+        return int(self.info.get("measure_version", 1))
 
     def apply(self, raw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Standardised values ``(M - mean) / std`` of every measure in :data:`MEASURE_NAMES`."""
@@ -128,14 +137,17 @@ def standardisation_from_mapping(data: Mapping[str, Any], *, name: str) -> Stand
         if not (math.isfinite(mean[k]) and math.isfinite(std[k]) and std[k] > 0):
             raise WeightsError(f"standardisation {name!r}: measure {k!r} needs finite mean and std > 0")
     info = {k: v for k, v in data.items() if k != "measures"}
-    return Standardisation(mean, std, info)
+    version = info.get("measure_version", 1)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise WeightsError(f"standardisation {name!r}: 'measure_version' must be a positive integer, got {version!r}")
+    return Standardisation(mean=mean, std=std, info=info)
 
 
 def fit_standardisation(raw: Mapping[str, np.ndarray], info: Mapping[str, Any]) -> Standardisation:
     """Mean and std (ddof 0) of each measure over a sample; a constant measure gets std 1."""
     mean = {k: float(np.mean(raw[k])) for k in MEASURE_NAMES}
     std = {k: float(np.std(raw[k])) or 1.0 for k in MEASURE_NAMES}
-    return Standardisation(mean, std, dict(info))
+    return Standardisation(mean=mean, std=std, info=dict(info))
 
 
 def style_score(standardised: Mapping[str, np.ndarray], weights: Weights) -> np.ndarray:

@@ -178,7 +178,7 @@ class Item:
         return out
 
     def genotypes(self) -> Genotypes:
-        return Genotypes(np.array([self.x]), np.array([self.breaks]))
+        return Genotypes(x=np.array([self.x]), breaks=np.array([self.breaks]))
 
 
 def image_name(vase_id: str, orientation: str) -> str:

@@ -136,7 +136,7 @@ def crossover(
     from_first = u[:, None] * np.arange(1, N_GENES + 1) > 1.5
     x = np.where(from_first, first.x, second.x)
     breaks = np.where(from_first[:, 1:4], first.breaks, second.breaks)
-    return Genotypes(x, breaks)
+    return Genotypes(x=x, breaks=breaks)
 
 
 def mutate(rng: np.random.Generator, g: Genotypes, params: EvolutionParams) -> Genotypes:
@@ -151,14 +151,14 @@ def mutate(rng: np.random.Generator, g: Genotypes, params: EvolutionParams) -> G
     moved = BREAK_LOW + (breaks - BREAK_LOW + step) % (BREAK_SPAN + 1)
     breaks = np.where(move, moved, breaks)
     breaks = np.where(toggle, np.where(breaks == 0, fresh, 0), breaks)
-    return Genotypes(x, breaks)
+    return Genotypes(x=x, breaks=breaks)
 
 
 def flip_some(g: Genotypes, which: np.ndarray) -> Genotypes:
     """Flip the genotypes where ``which`` (``(n,)`` bool) is True."""
     flipped = g.flip()
     return Genotypes(
-        np.where(which[:, None], flipped.x, g.x), np.where(which[:, None], flipped.breaks, g.breaks)
+        x=np.where(which[:, None], flipped.x, g.x), breaks=np.where(which[:, None], flipped.breaks, g.breaks)
     )
 
 

@@ -287,7 +287,7 @@ def decode(solutions: np.ndarray) -> Genotypes:
     if not np.isfinite(u).all():
         raise ValueError("break genes must be finite")
     node = BREAK_LOW + np.clip(np.floor(u * _BINS), 0, BREAK_SPAN).astype(np.int64)
-    return Genotypes(s[:, :N_GENES], np.where(u < 0, 0, node))
+    return Genotypes(x=s[:, :N_GENES], breaks=np.where(u < 0, 0, node))
 
 
 def descriptor_values(p: Profiles, raw: Mapping[str, np.ndarray], names: tuple[str, ...]) -> np.ndarray:

@@ -245,7 +245,12 @@ def _pair_plan(p: int) -> _RelationPlan:
 
 
 def _tangent_relations(r, h, index, valid, zeta) -> np.ndarray:
-    """``min(T, 4)``: parallel/perpendicular tangent pairs plus axis crossings; ``(n,)``."""
+    """``min(T, 4)``, ``(n,)``: parallel/perpendicular tangent pairs plus axis crossings.
+
+    Pairs keep one counter per tangent; crossings (no counter) run over every ``(i, j)``,
+    ``j = i`` included. The tangent at an inner point is the mean of its two raw edge
+    vectors, at an end the end edge.
+    """
     n, m = r.shape
     p = index.shape[1]
     dr, dh = np.diff(r, axis=1), np.diff(h, axis=1)  # raw edges, (n, m-1)

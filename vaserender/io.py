@@ -232,7 +232,7 @@ def load_weights(spec: str) -> "Weights":
 
 
 #: The version of the shipped standardisation table used by default (see ``vaserender calibrate``).
-STANDARDISATION_VERSION = 1
+STANDARDISATION_VERSION = 2
 #: The default shipped table, ``vaserender/resources/standardisation-v{STANDARDISATION_VERSION}.json``.
 STANDARDISATION_FILE = standardisation_file(STANDARDISATION_VERSION)
 

@@ -26,7 +26,7 @@ BREAK_HIGH = BREAK_LOW + BREAK_SPAN
 BREAK_PROBABILITY = 0.2
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Genotypes:
     """A validated batch of genotypes.
 
@@ -79,7 +79,7 @@ class Genotypes:
         """Select rows with a slice, an index array or a boolean mask."""
         if isinstance(index, (int, np.integer)):
             index = [index]
-        return Genotypes(self.x[index], self.breaks[index])
+        return Genotypes(x=self.x[index], breaks=self.breaks[index])
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Genotypes):
@@ -94,7 +94,7 @@ class Genotypes:
     def flip(self) -> "Genotypes":
         """Turn every vase upside down (reverse genes, mirror breaks ``b -> 51 - b``)."""
         mirrored = np.where(self.breaks != 0, 51 - self.breaks, 0)
-        return Genotypes(self.x[:, ::-1], mirrored[:, ::-1])
+        return Genotypes(x=self.x[:, ::-1], breaks=mirrored[:, ::-1])
 
     def ids(self) -> list[str]:
         """Stable content ids: a 12-hex-digit hash of the genes (rounded to 1e-12) and breaks."""
@@ -113,12 +113,12 @@ class Genotypes:
         if not parts:
             return empty()
         return Genotypes(
-            np.concatenate([p.x for p in parts]), np.concatenate([p.breaks for p in parts])
+            x=np.concatenate([p.x for p in parts]), breaks=np.concatenate([p.breaks for p in parts])
         )
 
 
 def empty() -> Genotypes:
-    return Genotypes(np.zeros((0, N_GENES)), np.zeros((0, N_BREAKS), dtype=np.int64))
+    return Genotypes(x=np.zeros((0, N_GENES)), breaks=np.zeros((0, N_BREAKS), dtype=np.int64))
 
 
 def _is_integral(a: np.ndarray) -> np.ndarray:
@@ -144,7 +144,7 @@ def sample(rng: np.random.Generator, n: int) -> Genotypes:
     x = rng.standard_normal((n, N_GENES))
     present = rng.random((n, N_BREAKS)) < BREAK_PROBABILITY
     breaks = random_break_values(rng, (n, N_BREAKS))
-    return Genotypes(x, np.where(present, breaks, 0))
+    return Genotypes(x=x, breaks=np.where(present, breaks, 0))
 
 
 def random_break_values(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
@@ -165,7 +165,7 @@ def from_records(records: Iterable[Mapping[str, Any]]) -> Genotypes:
         bs.append(_parse_breaks(rec, i))
     if not xs:
         return empty()
-    return Genotypes(np.array(xs, dtype=np.float64), np.array(bs, dtype=np.int64))
+    return Genotypes(x=np.array(xs, dtype=np.float64), breaks=np.array(bs, dtype=np.int64))
 
 
 def _parse_genes(rec: Mapping[str, Any], index: int) -> list[float]:

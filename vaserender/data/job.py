@@ -175,7 +175,7 @@ class Item:
         return out
 
     def genotypes(self) -> Genotypes:
-        return Genotypes(np.array([self.x]), np.array([self.breaks]))
+        return Genotypes(x=np.array([self.x]), breaks=np.array([self.breaks]))
 
 
 def image_path(item: Item, orientation: str) -> str:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vaserender.data.build import build, load_spec
-from vaserender.data.dataset import MANIFEST, verify
+from vaserender.data.verify import MANIFEST, verify
 from vaserender.data.job import JobError
 
 DOUBLE = "farm_doubles:silhouette_renderer"

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from vaserender.data.build import load_spec
-from vaserender.data.dataset import expand_sources
+from vaserender.data.sources import expand_sources
 from vaserender.data.farm import EmbeddedExecutor, RenderSettings, run_items
 from vaserender.data.job import make_items
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError, clean_errors
+from vaserender.cli.common import UsageError, clean_errors, name_list
 
 
 @click.group()
@@ -36,8 +36,9 @@ def dataset() -> None:
 @click.option("--size", type=int, help="Image side in pixels (default 512).")
 @click.option("--seed", type=click.IntRange(0), help="Job seed (default 0).")
 @click.option("--weights", "weights_spec", help="Weights for the scores in the tables (default final).")
-@click.option("--exr/--no-exr", default=None, help="Also write linear EXR files with AOVs.")
-@click.option("--webdataset/--no-webdataset", default=None, help="Also write WebDataset tar shards.")
+@click.option("--formats", "formats", help="Output formats, comma-separated: imagefolder, parquet, webdataset, exr (default imagefolder,parquet).")
+@click.option("--exr/--no-exr", default=None, help="Add (or drop) the exr format: linear EXR files with AOVs.")
+@click.option("--webdataset/--no-webdataset", default=None, help="Add (or drop) the webdataset format: tar shards.")
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True, help="Embedded worker processes (cores are shared between them).")
 @click.option("--scheduler", help="Run on a Dask cluster, e.g. tcp://10.0.0.5:8786.")
 @click.option("--retries", type=click.IntRange(0, 20), default=2, show_default=True, help="Retries of a failing item.")
@@ -45,7 +46,7 @@ def dataset() -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @clean_errors
 def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control, genotypes, studio, quality, size,
-          seed, weights_spec, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
+          seed, weights_spec, formats, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
     """Build a dataset from CONFIG.toml and/or flags; run it again to resume.
 
     Items are vases, each rendered upright and inverted. A folder that holds a
@@ -63,6 +64,8 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
             sources.append({"kind": kind, "path": str(path)})
     overrides = {k: v for k, v in (("studio", studio), ("quality", quality), ("size", size), ("seed", seed),
                                    ("weights", weights_spec), ("exr", exr), ("webdataset", webdataset)) if v is not None}
+    if formats is not None:
+        overrides["formats"] = list(name_list(formats))
     if sources:
         overrides["sources"] = sources
     if config is None and not sources:
@@ -93,7 +96,7 @@ def verify(folder: Path, as_json: bool) -> None:
     Example:
       vaserender dataset verify outputs/ds
     """
-    from vaserender.data.dataset import verify as check
+    from vaserender.data.verify import verify as check
 
     if not folder.is_dir():
         raise UsageError(f"{folder}: no such folder")

@@ -26,7 +26,7 @@ def demo(output: Path, quiet: bool) -> None:
       vaserender demo -o outputs/demo
     """
     from vaserender.data.build import build, load_spec
-    from vaserender.data.dataset import verify
+    from vaserender.data.verify import verify
 
     spec = load_spec(DEMO_JOB, {}, base=DEMO_JOB.parent)
     report = build(spec, output, base=DEMO_JOB.parent, progress=not quiet)

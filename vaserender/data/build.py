@@ -18,9 +18,13 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from vaserender import io
-from vaserender.data.dataset import compact, expand_sources, read_sidecars, valid_sidecar
+from vaserender.data.compact import compact
 from vaserender.data.farm import DaskExecutor, EmbeddedExecutor, RenderSettings, append_line, run_items
-from vaserender.data.job import Item, JobError, JobSpec, make_items, parse_spec
+from vaserender.data.formats import needs_aovs
+from vaserender.data.job import Item, JobError, JobSpec, make_items
+from vaserender.data.jobfile import parse_spec, spec_from_record
+from vaserender.data.sidecars import read_sidecars, valid_sidecar
+from vaserender.data.sources import expand_sources
 
 LEDGER, FAILED, LOG = "ledger.jsonl", "failed.jsonl", "job.log"
 
@@ -77,8 +81,10 @@ def _studio_hash(studio_path: Path) -> str:
     return h.hexdigest()
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class BuildReport:
+    """What a build did: items in the job, rendered now, reused from an earlier run, failed."""
+
     root: Path
     total: int
     rendered: int
@@ -98,14 +104,29 @@ class _Log:
             f.write(time.strftime("%Y-%m-%dT%H:%M:%S ") + message + "\n")
 
 
+def folder_job(job_file: Path) -> JobSpec:
+    """The job a dataset folder's ``job.json`` records (written by this or an older version)."""
+    job = io.read_json(job_file)
+    if not isinstance(job, dict) or "spec" not in job:
+        raise JobError(f"{job_file}: no job spec")
+    return spec_from_record(job["spec"], where=str(job_file))
+
+
 def prepare_folder(root: Path, spec: JobSpec, n_items: int, provenance: list) -> bool:
-    """Create the dataset folder or check that it holds this job; True when resuming."""
+    """Create the dataset folder or check that it holds this job; True when resuming.
+
+    The folder's job is read back from its ``job.json`` and hashed by today's rule, so a
+    folder written before a field with a default was added still resumes.
+    """
     job_file = root / "job.json"
     if job_file.is_file():
-        job = io.read_json(job_file)
-        if job.get("spec_hash") != spec.hash:
+        try:
+            theirs = folder_job(job_file).hash
+        except JobError as err:
+            theirs = f"unreadable: {err}"
+        if theirs != spec.hash:
             raise JobError(
-                f"{root} holds a dataset of another job (spec {job.get('spec_hash')}, this job {spec.hash}); "
+                f"{root} holds a dataset of another job (spec {theirs}, this job {spec.hash}); "
                 "choose another folder or remove it"
             )
         return True
@@ -165,7 +186,7 @@ def build(
     done: dict[int, dict] = {}
     for it in items:
         sc = sidecars.get(it.index)
-        if sc is not None and valid_sidecar(root, it, sc, exr=spec.exr):
+        if sc is not None and valid_sidecar(root, it, sc, spec):
             done[it.index] = sc
             if it.index not in ledger_done:
                 append_line(root / LEDGER, {"index": it.index, "vase_id": it.vase_id, "status": "done", "recovered": True})
@@ -176,7 +197,7 @@ def build(
 
     cores = os.cpu_count() or 1
     settings = RenderSettings(
-        studio=spec.studio, quality=spec.quality, size=spec.size, exr=spec.exr,
+        studio=spec.studio, quality=spec.quality, size=spec.size, exr=needs_aovs(spec.formats),
         threads=0 if scheduler else max(1, cores // workers), recycle_after=recycle_after, renderer=renderer,
     )
     failed: list[dict[str, Any]] = []
@@ -220,8 +241,9 @@ def build(
     counts = compact(root, spec, items, done, failed=len(failed))
     wall = time.perf_counter() - start
     log(f"finished: {len(done)} done, {len(failed)} failed, {wall:.1f} s")
-    return BuildReport(root, len(items), len(pending) - len(failed), len(items) - len(pending), failed, wall,
-                       render_seconds, counts)
+    return BuildReport(root=root, total=len(items), rendered=len(pending) - len(failed),
+                       reused=len(items) - len(pending), failed=failed, wall_seconds=wall,
+                       render_seconds=render_seconds, counts=counts)
 
 
 def _ledger_done(path: Path) -> set[int]:

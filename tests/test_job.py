@@ -1,0 +1,132 @@
+"""Jobs: the hash rule, reading job files and job records, and old dataset folders."""
+
+import json
+import shutil
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import pytest
+
+from vaserender.data.build import build, folder_job, load_spec, prepare_folder
+from vaserender.data.job import DEFAULT_FORMATS, JobError, JobSpec, Source, assign_splits
+from vaserender.data.jobfile import parse_spec, spec_from_record
+from vaserender.data.verify import verify
+
+ROOT = Path(__file__).resolve().parent.parent
+OLD = Path(__file__).parent / "data" / "job-v0"
+#: The flags that made tests/data/job-v0/plain and .../formats (see the README there).
+PLAIN = {"sources": [{"kind": "random", "count": 2}], "quality": "draft", "size": 32}
+FORMATS = {"sources": [{"kind": "random", "count": 2}, {"kind": "control", "path": str(ROOT / "scenes/control.jsonl")}],
+           "seed": 5, "quality": "draft", "size": 32, "exr": True, "webdataset": True}
+
+
+def record(name: str) -> dict:
+    return json.loads((OLD / name / "job.json").read_text())
+
+
+def base_spec(**changes) -> JobSpec:
+    return replace(JobSpec(sources=(Source(kind="random", count=3),)), **changes)
+
+
+# ----------------------------------------------------------------- the hash rule
+
+
+def test_a_field_added_later_with_its_default_keeps_the_hash():
+    @dataclass(frozen=True, kw_only=True)
+    class LaterJobSpec(JobSpec):
+        denoise: bool = False
+
+    spec = base_spec(seed=4, formats=("parquet", "exr"))
+    later = LaterJobSpec(**{k: getattr(spec, k) for k in spec.__dataclass_fields__})
+    assert later.hash == spec.hash
+    assert replace(later, denoise=True).hash != spec.hash
+
+
+@pytest.mark.parametrize("change", [
+    {"seed": 1}, {"studio": "gallery"}, {"quality": "draft"}, {"size": 64}, {"weights": "first"},
+    {"formats": ("imagefolder", "parquet", "webdataset")}, {"shard_size": 10},
+    {"splits": (("train", 0.5), ("test", 0.5))}, {"studio_sha256": "ab"},
+    {"sources": (Source(kind="random", count=4),)}, {"sources": (Source(kind="control", sha256="cd"),)},
+])
+def test_every_field_that_changes_the_output_changes_the_hash(change):
+    assert base_spec(**change).hash != base_spec().hash
+
+
+def test_bookkeeping_and_order_do_not_change_the_hash():
+    here = base_spec(sources=(Source(kind="control", path="/a/control.jsonl", sha256="cd"),))
+    moved = base_spec(sources=(Source(kind="control", path="/b/control.jsonl", sha256="cd"),))
+    assert here.hash == moved.hash
+    assert base_spec(formats=("exr", "parquet")).hash == base_spec(formats=("parquet", "exr")).hash
+    assert base_spec(formats=("parquet", "imagefolder")).hash == base_spec().hash
+    # A field set explicitly to its default is the same job as one that leaves it out.
+    assert "seed" not in base_spec(seed=0).canonical() and base_spec(seed=0).hash == base_spec().hash
+
+
+def test_canonical_form_is_frozen():
+    spec = base_spec(seed=2, formats=("parquet", "webdataset", "imagefolder"))
+    assert spec.canonical() == {"sources": [{"kind": "random", "count": 3}], "seed": 2,
+                                "formats": ["imagefolder", "parquet", "webdataset"]}
+    # sha256 of '{"formats":["imagefolder","parquet","webdataset"],"seed":2,"sources":[{"count":3,"kind":"random"}]}'
+    assert spec.hash == "a0fff918e80ad4eb"
+
+
+# ----------------------------------------------------------------- job files
+
+
+def test_legacy_format_keys_map_onto_formats():
+    sources = [{"kind": "random", "count": 1}]
+    assert parse_spec({"sources": sources}).formats == DEFAULT_FORMATS
+    assert parse_spec({"sources": sources, "exr": True, "webdataset": True}).formats == (
+        "imagefolder", "parquet", "webdataset", "exr")
+    assert parse_spec({"sources": sources, "webdataset": True, "formats": ["exr", "parquet"]}).formats == (
+        "parquet", "webdataset", "exr")
+    assert parse_spec({"sources": sources, "exr": False, "formats": ["parquet", "exr"]}).formats == ("parquet",)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"formats": ["parquet", "tiff"]}, "unknown format 'tiff'"),
+    ({"formats": "parquet"}, "'formats' must be a list"),
+    ({"formats": ["imagefolder"]}, "must include 'parquet'"),
+    ({"exr": "yes"}, "'exr' must be true or false"),
+])
+def test_bad_formats_are_rejected_with_the_key(data, message):
+    with pytest.raises(JobError, match=message):
+        parse_spec({"sources": [{"kind": "random", "count": 1}], **data})
+
+
+def test_a_record_reads_back_as_the_same_spec(tmp_path):
+    spec = load_spec(None, {**FORMATS, "splits": {"train": 0.5, "test": 0.5}}, base=tmp_path)
+    assert spec_from_record(json.loads(json.dumps(spec.to_dict()))) == spec
+
+
+def test_splits_of_a_small_job_are_frozen():
+    assert assign_splits(10, (("train", 0.8), ("validation", 0.1), ("test", 0.1)), 0) == [
+        "train", "train", "validation", "train", "train", "train", "train", "train", "test", "train"]
+    labels = assign_splits(7, (("train", 0.5), ("validation", 0.25), ("test", 0.25)), 3)
+    assert sorted(labels) == sorted(["train"] * 3 + ["validation"] * 2 + ["test"] * 2)  # largest remainders
+
+
+# ----------------------------------------------------------------- folders written by older versions
+
+
+@pytest.mark.parametrize("name, flags", [("plain", PLAIN), ("formats", FORMATS)])
+def test_old_job_records_are_the_same_jobs(tmp_path, name, flags):
+    old = record(name)
+    spec = load_spec(None, flags, base=tmp_path)
+    assert spec_from_record(old["spec"]).hash == spec.hash
+    assert folder_job(OLD / name / "job.json").formats == spec.formats
+    root = tmp_path / "ds"
+    root.mkdir()
+    shutil.copy(OLD / name / "job.json", root / "job.json")
+    assert prepare_folder(root, spec, old["items"], []) is True  # resumed, not refused
+    with pytest.raises(JobError, match="another job"):
+        prepare_folder(root, replace(spec, size=64), old["items"], [])
+
+
+def test_old_folder_resumes_without_rendering_again(tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(OLD / "plain", root)
+    report = build(load_spec(None, PLAIN, base=tmp_path), root, base=tmp_path, progress=False)
+    assert (report.rendered, report.reused, report.failed) == (0, 2, [])
+    assert verify(root) == []
+    assert json.loads((root / "job.json").read_text()) == record("plain")  # the folder's record is kept

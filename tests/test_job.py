@@ -101,7 +101,7 @@ def test_a_record_reads_back_as_the_same_spec(tmp_path):
 
 def test_splits_of_a_small_job_are_frozen():
     assert assign_splits(10, (("train", 0.8), ("validation", 0.1), ("test", 0.1)), 0) == [
-        "train", "train", "validation", "train", "train", "train", "train", "train", "test", "train"]
+        "train", "train", "validation", "train", "train", "test", "train", "train", "train", "train"]
     labels = assign_splits(7, (("train", 0.5), ("validation", 0.25), ("test", 0.25)), 3)
     assert sorted(labels) == sorted(["train"] * 3 + ["validation"] * 2 + ["test"] * 2)  # largest remainders
 

@@ -18,7 +18,7 @@ from vaserender.core.profile import profiles
 from vaserender.data import formats as formats_module
 from vaserender.data.build import build, load_spec
 from vaserender.data.formats import FORMATS, REQUIRED_FORMATS
-from vaserender.data.job import DEFAULT_FORMATS, Item, JobSpec, Source, make_items
+from vaserender.data.job import DEFAULT_FORMATS, JobSpec, Source, make_items
 from vaserender.data.tables import dataset_rows
 from vaserender.data.verify import verify
 

@@ -8,6 +8,7 @@ result. Killing it at any point and running it again yields the same dataset.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import sys
@@ -249,8 +250,6 @@ def build(
 def _ledger_done(path: Path) -> set[int]:
     out: set[int] = set()
     if path.is_file():
-        import json
-
         for line in path.read_text(encoding="utf-8").splitlines():
             try:
                 rec = json.loads(line)

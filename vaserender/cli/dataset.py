@@ -36,7 +36,7 @@ def dataset() -> None:
 @click.option("--size", type=int, help="Image side in pixels (default 512).")
 @click.option("--seed", type=click.IntRange(0), help="Job seed (default 0).")
 @click.option("--weights", "weights_spec", help="Weights for the scores in the tables (default final).")
-@click.option("--formats", "formats", help="Output formats, comma-separated: imagefolder, parquet, webdataset, exr (default imagefolder,parquet).")
+@click.option("--formats", "formats", help="Output formats, comma-separated (default imagefolder,parquet; a wrong name lists them all).")
 @click.option("--exr/--no-exr", default=None, help="Add (or drop) the exr format: linear EXR files with AOVs.")
 @click.option("--webdataset/--no-webdataset", default=None, help="Add (or drop) the webdataset format: tar shards.")
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True, help="Embedded worker processes (cores are shared between them).")

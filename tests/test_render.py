@@ -374,7 +374,7 @@ def test_render_to_files_writes_checksummed_files_and_isolates_a_failure(tmp_pat
 def test_render_command_and_dataset_build_write_the_same_png_bytes(tmp_path):
     """Item i of a dataset job with seed S is vase i of ``render --seed S``, byte for byte."""
     from vaserender.data.build import build, load_spec
-    from vaserender.data.dataset import expand_sources
+    from vaserender.data.sources import expand_sources
     from vaserender.data.job import image_path, make_items
 
     values = {"seed": 7, "studio": "catalogue", "quality": "draft", "size": 32,

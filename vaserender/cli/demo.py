@@ -27,7 +27,7 @@ def demo(output: Path, quiet: bool) -> None:
       vaserender demo -o outputs/demo
     """
     from vaserender.data.build import build, load_spec
-    from vaserender.data.dataset import verify
+    from vaserender.data.verify import verify
 
     with as_file(scenes()) as catalogue:  # the job's relative paths need a real folder
         job = catalogue / DEMO_JOB

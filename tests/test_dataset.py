@@ -42,10 +42,10 @@ def test_labels_of_known_vases_are_frozen():
     got = [(r["orientation"], r["preferred_orientation"], r["is_preferred_orientation"],
             round(r["style_score"], 9), round(r["orientation_score"], 9)) for r in t.images]
     assert got == [
-        ("upright", "upright", True, 0.342286307, 0.34525701),
-        ("inverted", "upright", False, 0.342286307, -0.341367774),
-        ("upright", "inverted", False, 0.339280224, -0.353339619),
-        ("inverted", "inverted", True, 0.339280224, 0.357228854),
+        ("upright", "upright", True, 0.245325658, 0.551805473),
+        ("inverted", "upright", False, 0.245325658, -0.551805473),
+        ("upright", "inverted", False, 0.242125827, -0.572503367),
+        ("inverted", "inverted", True, 0.242125827, 0.572503367),
     ]
     assert t.images[1]["x"] == [1.8, 1.0, 0.0, -0.5, 0.0]  # the genotype as shown
     assert [v["preferred_orientation"] for v in t.vases] == ["upright", "inverted"]

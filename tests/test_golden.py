@@ -137,18 +137,18 @@ TABLE_B_ORIENTATION = {"end_angles": 0.3970, "balance": 0.1891, "centre_of_mass"
 # fmt: off
 GOLDEN = {
     #  name            x                                             breaks        preferred   S                     O upright               O inverted
-    "cylinder":       ([1.0, 1.0, 1.0, 1.0, 1.0],                   (0, 0, 0),    None,       0.6499742151164348,   0.0019446179071271204,  0.00194461790712795),
-    "cone_widening":  ([0.0, 0.25, 0.5, 0.75, 1.0],                 (0, 0, 0),    "upright",  0.5707769121796664,   0.24376522619697,       -0.2398759903827149),
-    "cone_narrowing": ([1.0, 0.75, 0.5, 0.25, 0.0],                 (0, 0, 0),    "inverted", 0.5707769121796664,   -0.23987599038271565,   0.24376522619697072),
-    "bump":           ([0.0, 0.0, 1.0, 0.0, 0.0],                   (0, 0, 0),    "upright",  0.09870913766215914,  0.004004022862017062,   -0.00011478704776199077),
-    "broken":         ([0.2, 0.9, -0.3, 0.6, 0.1],                  (10, 25, 40), "upright",  -0.45447625545884807, 0.04036501243340064,    -0.03647577661914556),
-    "random":         ([-0.0219, 0.4959, -1.9108, 0.1471, -0.9069], (0, 0, 0),    "inverted", -0.07591714074934575, -0.2834147721170107,    0.28730400793126576),
+    "cylinder":       ([1.0, 1.0, 1.0, 1.0, 1.0],                   (0, 0, 0),    None,       0.5481465046196319,   -4.999820723503208e-16, 4.999820723503208e-16),
+    "cone_widening":  ([0.0, 0.25, 0.5, 0.75, 1.0],                 (0, 0, 0),    "upright",  0.48320858623020835,  0.3408045884459604,     -0.3408045884459604),
+    "cone_narrowing": ([1.0, 0.75, 0.5, 0.25, 0.0],                 (0, 0, 0),    "inverted", 0.48320858623020835,  -0.3408045884459613,    0.3408045884459613),
+    "bump":           ([0.0, 0.0, 1.0, 0.0, 0.0],                   (0, 0, 0),    "inverted", 0.028434288370098287, -0.007846360641033454,  0.007846360641033454),
+    "broken":         ([0.2, 0.9, -0.3, 0.6, 0.1],                  (10, 25, 40), "upright",  -0.4781364905705403,  0.02812639711902707,    -0.02812639711902707),
+    "random":         ([-0.0219, 0.4959, -1.9108, 0.1471, -0.9069], (0, 0, 0),    "inverted", -0.16792834994355135, -0.43001368532327333,   0.43001368532327333),
 }
 # fmt: on
 
 
 def golden_genotypes(names=tuple(GOLDEN)) -> Genotypes:
-    return Genotypes(np.array([GOLDEN[n][0] for n in names], dtype=float), np.array([GOLDEN[n][1] for n in names]))
+    return Genotypes(x=np.array([GOLDEN[n][0] for n in names], dtype=float), breaks=np.array([GOLDEN[n][1] for n in names]))
 
 
 def package_labels(g: Genotypes) -> list[tuple[str | None, float, float, float]]:
@@ -232,7 +232,7 @@ def test_oracle_agrees_with_the_package(name):
 def centred(table: Standardisation) -> Standardisation:
     """``table`` with the orientation means at 0, as a calibration over both views of every vase gives."""
     mean = {k: (0.0 if k in TABLE_B_ORIENTATION or k == "balance_unweighted" else v) for k, v in table.mean.items()}
-    return Standardisation(mean, table.std, table.info)
+    return Standardisation(mean=mean, std=table.std, info=table.info)
 
 
 def facts_sample() -> Genotypes:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
 from vaserender.io import write_json
+from vaserender.data.formats import item_files
 from vaserender.data.job import Item
 from vaserender.render.pipeline import RenderFunction, Vase, render_to_files, renderer_function
 
@@ -96,8 +97,9 @@ class Worker:
             if outcome.error is not None:
                 raise outcome.error
         files = {f.path: f.sha256 for outcome in outcomes for f in outcome.files}
-        if sorted(files) != sorted(item.files(exr=self.settings.exr)):
-            raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {item.files(exr=self.settings.exr)}")
+        expected = item_files(item, ("exr",) if self.settings.exr else ())
+        if sorted(files) != sorted(expected):
+            raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {sorted(expected)}")
         sidecar = {"index": item.index, "vase_id": item.vase_id, "files": files}
         write_json(sidecar_path(base, item.index), sidecar)
         self._items += 1

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from vaserender.errors import ParameterError
 from vaserender import io
 from vaserender.core.evaluate import evaluate
 from vaserender.search.ga import EvolutionParams, crossover, evolve, mutate, select
@@ -134,7 +135,7 @@ def test_selection_penalises_near_duplicates():
 
 
 def test_invalid_parameters_are_rejected():
-    with pytest.raises(ValueError, match="unknown method"):
+    with pytest.raises(ParameterError, match="unknown method"):
         EvolutionParams(method="random")
-    with pytest.raises(ValueError, match="gene_mutation is a probability"):
+    with pytest.raises(ParameterError, match="gene_mutation is a probability"):
         EvolutionParams(gene_mutation=1.5)

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vaserender.errors import JobError
 from vaserender.data.build import build, load_spec
 from vaserender.data.verify import MANIFEST, verify
-from vaserender.data.job import JobError
+
 
 DOUBLE = "farm_doubles:silhouette_renderer"
 ROOT = Path(__file__).resolve().parent.parent

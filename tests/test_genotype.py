@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, GenotypeError, Genotypes, from_records, sample

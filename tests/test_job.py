@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from vaserender.errors import JobError
 from vaserender.data.build import build, folder_job, load_spec, prepare_folder
-from vaserender.data.job import DEFAULT_FORMATS, JobError, JobSpec, Source, assign_splits
+from vaserender.data.job import DEFAULT_FORMATS, JobSpec, Source, assign_splits
 from vaserender.data.jobfile import parse_spec, spec_from_record
 from vaserender.data.verify import verify
 

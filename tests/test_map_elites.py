@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from vaserender.errors import ParameterError
 from vaserender.search import diversity as dv
 from vaserender.cli import main
 from vaserender.core.genotype import BREAK_HIGH, BREAK_LOW, sample
-from vaserender.core.measures import measures
 from vaserender.io import load_standardisation
 from vaserender.core.evaluate import evaluate
 from vaserender.core.measures import STYLE_MEASURES
@@ -147,7 +147,7 @@ def test_population_for_a_dataset(table):
     ],
 )
 def test_bad_parameters(kwargs, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ParameterError, match=message):
         MapElitesParams(**kwargs)
 
 

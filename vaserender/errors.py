@@ -113,6 +113,14 @@ class JobError(InputError):
     """A dataset job (TOML file or command-line values) is invalid, or its folder holds another job."""
 
 
+class UnsafeIdError(InputError):
+    """An id or name that would become part of a file name is not a safe file stem."""
+
+
+class ParameterError(VaserenderError):
+    """A run's parameters (evolution, MAP-Elites, benchmark) are out of range; the message names the parameter."""
+
+
 class MeshError(VaserenderError):
     """A mesh cannot be built with the requested sizes (wall, base, height) for this vase."""
 

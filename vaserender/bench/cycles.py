@@ -26,6 +26,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from vaserender.errors import ParameterError
 from vaserender.bench.metrics import Reference, psnr_db, reference_mse
 from vaserender.core.genotype import Genotypes
 from vaserender.render.studio import Quality, Studio
@@ -81,7 +82,7 @@ def check_studio(studio: Studio) -> None:
     if studio.alpha == "object":
         problems.append("an opaque picture")
     if problems:
-        raise ValueError(f"the Cycles comparison needs {', '.join(problems)} (like the catalogue studio); "
+        raise ParameterError(f"the Cycles comparison needs {', '.join(problems)} (like the catalogue studio); "
                          f"{studio.name!r} does not have them")
 
 

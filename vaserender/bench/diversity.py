@@ -12,6 +12,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from vaserender.errors import ParameterError
 from vaserender.core.evaluate import Evaluation
 from vaserender.core.genotype import Genotypes
 from vaserender.core.scores import FINAL
@@ -38,22 +39,22 @@ def check_inputs(*, seeds: tuple[int, ...], count: int, generations: int,
                  map_elites: Mapping[str, Any], baselines: tuple[str, ...]) -> None:
     """Raise ``ValueError`` naming the first bad input, before anything runs."""
     if not seeds or any(s < 0 for s in seeds):
-        raise ValueError(f"seeds must be one or more integers >= 0, got {list(seeds)}")
+        raise ParameterError(f"seeds must be one or more integers >= 0, got {list(seeds)}")
     if len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds repeat: {list(seeds)}")
+        raise ParameterError(f"seeds repeat: {list(seeds)}")
     unknown = [b for b in baselines if b not in BASELINES]
     if unknown or not baselines:
-        raise ValueError(f"baselines must be some of {', '.join(BASELINES)}, got {list(baselines)}")
+        raise ParameterError(f"baselines must be some of {', '.join(BASELINES)}, got {list(baselines)}")
     if "iterations" in map_elites:
-        raise ValueError("the MAP-Elites options must not set iterations: the GA's evaluations set them")
+        raise ParameterError("the MAP-Elites options must not set iterations: the GA's evaluations set them")
     qd = MapElitesParams(**map_elites)
     per_iteration = qd.emitters * qd.batch_size
     one_run = EvolutionParams(method="final", generations=generations).evaluations
     if one_run < per_iteration:
-        raise ValueError(f"generations {generations} give the GA {one_run} evaluations, fewer than one "
+        raise ParameterError(f"generations {generations} give the GA {one_run} evaluations, fewer than one "
                          f"MAP-Elites iteration ({per_iteration}); use more generations")
     if count < 2:
-        raise ValueError(f"count must be >= 2, got {count}")
+        raise ParameterError(f"count must be >= 2, got {count}")
 
 
 def bench_diversity(*, seeds: tuple[int, ...], count: int = 10, threshold: float = 10.0,

@@ -30,6 +30,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from vaserender.errors import ParameterError
 from vaserender.bench import cycles
 from vaserender.bench.metrics import Reference, psnr_db, reference_mse
 from vaserender.core.genotype import Genotypes, sample
@@ -94,7 +95,7 @@ REFERENCE_SUBDIVISIONS = 6
 def check_reference_spp(spp: int, pass_spp: int = 64) -> None:
     """Raise ``ValueError`` unless ``spp`` splits into two equal halves of passes of ``pass_spp``."""
     if spp < 2 * pass_spp or spp % (2 * pass_spp):
-        raise ValueError(f"reference spp must be a multiple of {2 * pass_spp} "
+        raise ParameterError(f"reference spp must be a multiple of {2 * pass_spp} "
                          f"(two halves of passes of {pass_spp}), got {spp}")
 
 

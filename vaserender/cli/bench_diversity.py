@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from vaserender.errors import ParameterError
 from vaserender.cli.common import UsageError, int_list, name_list
 
 #: The GA baselines, as in :data:`vaserender.bench.diversity.BASELINES` (kept here so
@@ -48,7 +49,7 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
     baselines = baselines or BASELINES
     try:
         check_inputs(seeds=seed_list, count=count, generations=generations, map_elites=options, baselines=baselines)
-    except ValueError as err:
+    except ParameterError as err:
         raise UsageError(str(err)) from None
     if sheets is not None:
         _check_folder(sheets)

@@ -58,6 +58,7 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
     from vaserender.render.mitsuba import RendererUnavailable
     from vaserender.render.studio import load_qualities, load_studio
     from vaserender.cli.common import UsageError
+    from vaserender.errors import ParameterError
 
     load_studio(studio)
     names = [p.strip() for p in presets.split(",") if p.strip()]
@@ -73,7 +74,7 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
 
     try:
         check_reference_spp(reference_spp)
-    except ValueError as err:
+    except ParameterError as err:
         raise UsageError(f"--reference-spp: {err}") from None
     if blender:
         from vaserender.bench.cycles import check_python, check_studio
@@ -81,7 +82,7 @@ def render(size: int, studio: str, vases: int, seed: int, references: int, refer
         try:
             check_studio(load_studio(studio))
             check_python(blender)
-        except (RuntimeError, ValueError) as err:
+        except (RuntimeError, ParameterError) as err:
             raise UsageError(f"--blender: {err}") from None
     try:
         report = run(size=size, studio=studio, vases=vases, seed=seed, references=references,

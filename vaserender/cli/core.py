@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from vaserender.errors import ParameterError
 from vaserender.cli.common import UsageError, int_list, name_list
 from vaserender.cli.outputs import check_output, check_png, run_record_path, write_rows_and_picture
 
@@ -156,7 +157,7 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
     initial_ids, initial_genotypes = io.read_genotypes(initial) if initial else (None, None)
     try:
         params = EvolutionParams(method=method, **options)
-    except ValueError as err:
+    except ParameterError as err:
         raise UsageError(str(err)) from None
     if initial_genotypes is not None and len(initial_genotypes) != params.population:
         raise UsageError(f"{initial}: holds {len(initial_genotypes)} vases but --population is {params.population}")
@@ -195,7 +196,7 @@ def _evolve_map_elites(*, weights_spec, seed, initial, standardisation, output, 
         params = MapElitesParams(flip=options["flip"], orientation_flip=options["orientation_flip"], **kwargs)
         draw = EvolutionParams(method="final", few_points_base=options["few_points_base"],
                                few_points_spread=options["few_points_spread"])
-    except ValueError as err:
+    except ParameterError as err:
         raise UsageError(str(err)) from None
     weights = io.load_weights(weights_spec or "final")
     run = map_elites_run(seed, params=params, draw=draw, weights=weights,

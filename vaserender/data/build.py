@@ -19,11 +19,11 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from vaserender import io
-from vaserender.errors import Interrupted
+from vaserender.errors import JobError, Interrupted
 from vaserender.data.compact import compact
 from vaserender.data.farm import DaskExecutor, EmbeddedExecutor, RenderSettings, append_line, run_items
 from vaserender.data.formats import needs_aovs
-from vaserender.data.job import Item, JobError, JobSpec, make_items
+from vaserender.data.job import Item, JobSpec, make_items
 from vaserender.data.jobfile import parse_spec, spec_from_record
 from vaserender.data.sidecars import read_sidecars, valid_sidecar
 from vaserender.data.sources import expand_sources

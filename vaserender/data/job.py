@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from vaserender.errors import JobError
 from vaserender.core.genotype import Genotypes
 from vaserender.render.output import image_name, item_seeds
 

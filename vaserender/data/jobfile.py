@@ -11,8 +11,9 @@ import math
 from dataclasses import fields
 from typing import Any, Mapping
 
+from vaserender.errors import JobError
 from vaserender.data.formats import FORMATS, REQUIRED_FORMATS
-from vaserender.data.job import DEFAULT_FORMATS, DEFAULT_SPLITS, SOURCE_KINDS, SPLITS, JobError, JobSpec, Source
+from vaserender.data.job import DEFAULT_FORMATS, DEFAULT_SPLITS, SOURCE_KINDS, SPLITS, JobSpec, Source
 
 #: Boolean keys of older job files, each switching one format on or off.
 LEGACY_FORMAT_KEYS = ("exr", "webdataset")

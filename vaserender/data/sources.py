@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from vaserender import io
+from vaserender.errors import JobError
 from vaserender.core.genotype import Genotypes, sample
-from vaserender.data.job import Expansion, JobError, JobSpec, source_seed
+from vaserender.data.job import Expansion, JobSpec, source_seed
 from vaserender.search.ga import EvolutionParams, evolve
 from vaserender.search.map_elites import MapElitesParams, map_elites_population
 

@@ -39,7 +39,7 @@ RENDER_WALL = 0.08
 RENDER_BASE = 0.12
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Section:
     """Closed wall section of one vase in the ``(r, z)`` half-plane.
 
@@ -325,7 +325,8 @@ def section(
         dist = np.abs(pts[:, None, :] - corner_pts[None, :, :]).max(axis=2).min(axis=1)
         sharp |= dist < 1e-9 * reach
 
-    return Section(pts, sharp, outer, float(wall), float(base), float(foot_depth), foot_radius)
+    return Section(points=pts, sharp=sharp, outer=outer, wall=float(wall), base=float(base),
+                   foot_depth=float(foot_depth), foot_radius=foot_radius)
 
 
 # --------------------------------------------------------------------------- measuring
@@ -488,7 +489,7 @@ PRINT_FOOT_DEPTH_MM = 1.5
 PRINT_SEGMENTS = 128
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class PrintableSolid:
     """A watertight vase for printing, in millimetres (base on ``z = 0``, axis ``+z``).
 
@@ -594,7 +595,7 @@ def printable_mesh(
     # No split normals: a printable mesh shares every vertex, so it is watertight.
     v, f, _ = revolve(sec.points, np.zeros(len(sec.points), dtype=bool), segments=segments, closed=True)
     mesh = trimesh.Trimesh(vertices=v, faces=f, process=False, validate=False)
-    return PrintableSolid(mesh, sec, scale, int(segments))
+    return PrintableSolid(mesh=mesh, section=sec, scale=scale, segments=int(segments))
 
 
 __all__ = [

@@ -20,15 +20,11 @@ import re
 
 import numpy as np
 
-from vaserender.errors import VaserenderError
+from vaserender.errors import UnsafeIdError
 
 ORIENTATIONS = ("upright", "inverted")
 MAX_ID_LENGTH = 128
 _SAFE_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
-
-
-class UnsafeIdError(VaserenderError):
-    """A vase id cannot be used in a file name."""
 
 
 def check_vase_id(vase_id: str) -> str:

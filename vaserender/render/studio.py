@@ -42,7 +42,7 @@ SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler
 DENOISE = ("none", "fast", "balanced", "high")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Camera:
     """Where the camera stands. ``frame`` is the height in model units covered by the
     image at the vase axis, so every vase of a studio has the same scale."""
@@ -62,7 +62,7 @@ class Camera:
         return self.frame / 2.0 / math.tan(math.radians(self.fov) / 2.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Light:
     """A rectangular area light facing ``target``; ``intensity`` scales its radiance."""
 
@@ -74,7 +74,7 @@ class Light:
     colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Material:
     """The vase surface. ``flat`` is unshaded (the vase's coverage, in ``colour``)."""
 
@@ -84,7 +84,7 @@ class Material:
     ior: float = 1.5
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Backdrop:
     """``cyclorama`` is geometry (floor curving up into a wall behind the vase);
     ``plain`` is a colour composited behind the vase."""
@@ -96,7 +96,7 @@ class Backdrop:
     extent: float = 60.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Studio:
     """Everything about an image except the vase. Colours are linear RGB in [0, 1]."""
 
@@ -127,7 +127,7 @@ class Studio:
         return hashlib.blake2b(text.encode(), digest_size=6).hexdigest()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Quality:
     """A quality preset: how an image is sampled, and the PSNR it was measured at.
 

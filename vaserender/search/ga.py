@@ -24,10 +24,10 @@ One run is a pure function of its parameters and a ``numpy.random.Generator``.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Callable
 
 import numpy as np
 
+from vaserender.errors import ParameterError
 from vaserender.core.evaluate import FITNESS, Evaluation, evaluate
 from vaserender.core.genotype import BREAK_LOW, BREAK_SPAN, N_GENES, Genotypes, random_break_values, sample
 from vaserender.core.scores import Standardisation, Weights
@@ -40,7 +40,7 @@ def check_probabilities(params: object, names: tuple[str, ...]) -> None:
     for name in names:
         p = getattr(params, name)
         if not 0.0 <= p <= 1.0:
-            raise ValueError(f"{name} is a probability, got {p}")
+            raise ParameterError(f"{name} is a probability, got {p}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -71,18 +71,18 @@ class EvolutionParams:
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+            raise ParameterError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
         if self.population < 2:
-            raise ValueError(f"population must be at least 2, got {self.population}")
+            raise ParameterError(f"population must be at least 2, got {self.population}")
         if self.children_per_parent < 1 or self.generations < 0:
-            raise ValueError("children_per_parent must be >= 1 and generations >= 0")
+            raise ParameterError("children_per_parent must be >= 1 and generations >= 0")
         check_probabilities(self, ("gene_mutation", "break_toggle", "break_move", "flip", "orientation_flip"))
         if not self.similarity_threshold >= 0:
-            raise ValueError(f"similarity_threshold must be >= 0, got {self.similarity_threshold}")
+            raise ParameterError(f"similarity_threshold must be >= 0, got {self.similarity_threshold}")
         if self.penalty not in (None, "scaled", "linear"):
-            raise ValueError(f"penalty must be 'scaled' or 'linear', got {self.penalty!r}")
+            raise ParameterError(f"penalty must be 'scaled' or 'linear', got {self.penalty!r}")
         if not self.few_points_spread >= 0:
-            raise ValueError(f"few_points_spread must be >= 0, got {self.few_points_spread}")
+            raise ParameterError(f"few_points_spread must be >= 0, got {self.few_points_spread}")
 
     @property
     def evaluations(self) -> int:

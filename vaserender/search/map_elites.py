@@ -42,6 +42,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from vaserender.errors import ParameterError
 from vaserender.search import diversity
 from vaserender.search.ga import check_probabilities, flip_some, turn_negative
 from vaserender.core.evaluate import Evaluation, evaluate
@@ -165,31 +166,31 @@ class MapElitesParams:
     def __post_init__(self) -> None:
         names = tuple(self.descriptors)
         if not names:
-            raise ValueError("at least one descriptor is needed")
+            raise ParameterError("at least one descriptor is needed")
         unknown = [n for n in names if n not in DESCRIPTORS]
         if unknown:
-            raise ValueError(f"unknown descriptor {unknown[0]!r}; choose from {', '.join(DESCRIPTORS)}")
+            raise ParameterError(f"unknown descriptor {unknown[0]!r}; choose from {', '.join(DESCRIPTORS)}")
         if len(set(names)) != len(names):
-            raise ValueError(f"descriptors repeat: {', '.join(names)}")
+            raise ParameterError(f"descriptors repeat: {', '.join(names)}")
         object.__setattr__(self, "descriptors", names)
         cells = self.cells if self.cells is not None else tuple(DESCRIPTORS[n].cells for n in names)
         cells = tuple(int(c) for c in cells)
         if len(cells) != len(names) or any(c < 1 for c in cells):
-            raise ValueError(f"cells must be {len(names)} positive integers (one per descriptor), got {list(cells)}")
+            raise ParameterError(f"cells must be {len(names)} positive integers (one per descriptor), got {list(cells)}")
         if int(np.prod(cells)) > 1_000_000:
-            raise ValueError(f"the grid has {int(np.prod(cells))} cells; at most 1,000,000")
+            raise ParameterError(f"the grid has {int(np.prod(cells))} cells; at most 1,000,000")
         ranges = self.ranges if self.ranges is not None else tuple((DESCRIPTORS[n].low, DESCRIPTORS[n].high) for n in names)
         ranges = tuple((float(lo), float(hi)) for lo, hi in ranges)
         if len(ranges) != len(names) or not all(np.isfinite([lo, hi]).all() and lo < hi for lo, hi in ranges):
-            raise ValueError(f"ranges must be {len(names)} finite (low, high) pairs with low < high, got {list(ranges)}")
+            raise ParameterError(f"ranges must be {len(names)} finite (low, high) pairs with low < high, got {list(ranges)}")
         object.__setattr__(self, "cells", cells)
         object.__setattr__(self, "ranges", ranges)
         if self.emitter not in EMITTERS:
-            raise ValueError(f"unknown emitter {self.emitter!r}; choose one of {', '.join(EMITTERS)}")
+            raise ParameterError(f"unknown emitter {self.emitter!r}; choose one of {', '.join(EMITTERS)}")
         if self.emitters < 1 or self.batch_size < 1 or self.iterations < 1:
-            raise ValueError("emitters, batch_size and iterations must be >= 1")
+            raise ParameterError("emitters, batch_size and iterations must be >= 1")
         if not (self.sigma > 0 and self.line_sigma >= 0):
-            raise ValueError(f"sigma must be > 0 and line_sigma >= 0, got {self.sigma}, {self.line_sigma}")
+            raise ParameterError(f"sigma must be > 0 and line_sigma >= 0, got {self.sigma}, {self.line_sigma}")
         check_probabilities(self, ("flip", "orientation_flip"))
 
     @property

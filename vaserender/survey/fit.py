@@ -84,7 +84,7 @@ def plackett_luce(*, trials: np.ndarray, chosen: np.ndarray, n_items: int, alpha
     return theta - theta.mean(), np.sqrt(np.clip(np.diag(cov), 0, None))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class WeightFit:
     """Fitted weights per measure with what backs them."""
 
@@ -132,7 +132,8 @@ def spearman_weights(
         keep = cut is None or p < cut
         weights[name] = rho if keep else 0.0
         details[name] = {"correlation": rho, "p_value": p, "n": int(ok.sum()), "kept": bool(keep), "test": alternative}
-    return WeightFit("spearman", weights, details, tuple(notes), {"vases": float(len(upright)), "cutoff": cutoff})
+    return WeightFit(method="spearman", weights=weights, details=details, notes=tuple(notes),
+                     summary={"vases": float(len(upright)), "cutoff": cutoff})
 
 
 def conditional_logit(*, features: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -218,7 +219,7 @@ def logit_weights(*, names: Sequence[str], features: np.ndarray, chosen: np.ndar
             weights[name] = 0.0
             details[name] = {"weight": 0.0, "se": None, "z": None, "p_value": None}
     summary = {"trials": float(n), "log_likelihood": float(llf), "null_log_likelihood": float(-n * np.log(k))}
-    return WeightFit("logit", weights, details, tuple(notes), summary)
+    return WeightFit(method="logit", weights=weights, details=details, notes=tuple(notes), summary=summary)
 
 
 def _statsmodels_logit(x: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

@@ -10,7 +10,10 @@ import pytest
 from vaserender.errors import JobError
 from vaserender.data.build import build, folder_job, load_spec, prepare_folder
 from vaserender.data.job import DEFAULT_FORMATS, JobSpec, Source, assign_splits
+from vaserender.data.formats import item_files
+from vaserender.data.job import make_items
 from vaserender.data.jobfile import parse_spec, spec_from_record
+from vaserender.data.sources import expand_sources
 from vaserender.data.verify import verify
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -105,6 +108,27 @@ def test_splits_of_a_small_job_are_frozen():
         "train", "train", "validation", "train", "train", "test", "train", "train", "train", "train"]
     labels = assign_splits(7, (("train", 0.5), ("validation", 0.25), ("test", 0.25)), 3)
     assert sorted(labels) == sorted(["train"] * 3 + ["validation"] * 2 + ["test"] * 2)  # largest remainders
+
+
+def test_items_of_a_small_known_job_are_frozen(tmp_path):
+    """Vase ids (the source's seed), splits, render seeds and file names of one small job.
+
+    Changing any of them changes what an existing job's folder holds: a resume would no
+    longer match, and the same job would give another dataset.
+    """
+    spec = load_spec(None, {"sources": [{"kind": "random", "count": 4}], "seed": 11,
+                            "formats": ["imagefolder", "parquet", "exr"]}, base=tmp_path)
+    e = expand_sources(spec, base=tmp_path)
+    items = make_items(spec, e.ids, e.sources, e.genotypes)
+    got = [(it.index, it.vase_id, it.split, it.seeds, item_files(it, spec.formats)) for it in items]
+    names = [("5c68597f4256", "train", (1926383459, 914257217)), ("0c9fb1aec757", "train", (592467769, 4228488409)),
+             ("d2c4cacdb4f1", "validation", (621272063, 2241884549)), ("bfc65eefb5de", "train", (520846937, 3839253123))]
+    assert got == [
+        (i, vid, split, seeds, [f"{split}/{vid}_upright.png", f"{split}/{vid}_inverted.png",
+                                f"aov/{vid}_upright.exr", f"aov/{vid}_inverted.exr"])
+        for i, (vid, split, seeds) in enumerate(names)
+    ]
+    assert spec.hash == "c9cac8a7c53b5a6a"
 
 
 # ----------------------------------------------------------------- folders written by older versions

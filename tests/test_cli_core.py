@@ -158,3 +158,43 @@ def test_spanning_indices_start_central_then_take_the_farthest():
     assert spanning_indices(points, 4).tolist() == [3, 0, 4, 1]  # mean 5.67: 6, then 0, 10, 4
     with pytest.raises(ValueError, match="count must be in 1..6"):
         spanning_indices(points, 7)
+
+
+def test_records_name_their_measure_version_and_an_old_table_is_refused(tmp_path):
+    from vaserender.core.measures import MEASURE_VERSION
+    from vaserender.io import standardisation_file
+
+    vases = tmp_path / "r.jsonl"
+    run("sample", "-n", 4, "--seed", 2, "-o", vases)
+    m = tmp_path / "m.jsonl"
+    assert run("measure", vases, "-o", m).exit_code == 0
+    assert {r["measure_version"] for r in lines(m)} == {MEASURE_VERSION}
+    e = tmp_path / "e.jsonl"
+    assert run("evolve", "--generations", 2, "--seed", 1, "-o", e).exit_code == 0
+    assert json.loads((tmp_path / "e.run.json").read_text())["measure_version"] == MEASURE_VERSION
+    assert {r["measure_version"] for r in lines(e)} == {MEASURE_VERSION}
+    # A table of measure version 1 describes other numbers: refused, with the way out, nothing written.
+    old = standardisation_file(1)
+    for args in (("measure", vases, "-o", tmp_path / "old.jsonl"),
+                 ("evolve", "--generations", 2, "--seed", 1, "-o", tmp_path / "old.jsonl")):
+        res = CliRunner().invoke(main, [str(a) for a in args] + ["--standardisation", str(old)])
+        assert res.exit_code == 1 and "measure version 1" in res.output and "vaserender calibrate" in res.output
+        assert not (tmp_path / "old.jsonl").exists()
+
+
+def test_select_ranks_one_measure_version_and_rescoring_brings_the_current_one(tmp_path):
+    from vaserender.core.measures import MEASURE_VERSION
+
+    e = tmp_path / "e.jsonl"
+    run("evolve", "--generations", 2, "--seed", 1, "-o", e)
+    rows = lines(e)
+    mixed = tmp_path / "mixed.jsonl"
+    old = {**rows[1], "measure_version": 1, "measures": {}}
+    mixed.write_text("\n".join(json.dumps(r) for r in [rows[0], old] + rows[2:]) + "\n")
+    res = CliRunner().invoke(main, ["select", str(mixed), "-k", "3", "-o", str(tmp_path / "s.jsonl")])
+    assert res.exit_code == 1 and "measure versions 1, 2 cannot be ranked together" in res.output
+    assert run("select", e, "-k", 3, "-o", tmp_path / "plain.jsonl").exit_code == 0
+    assert run("select", mixed, "-k", 3, "--weights", "final", "-o", tmp_path / "s.jsonl").exit_code == 0
+    picked = lines(tmp_path / "s.jsonl")
+    assert {r["measure_version"] for r in picked} == {MEASURE_VERSION}
+    assert all(r["measures"] and r["fitness"] == r["style_score"] for r in picked)  # the fresh record

@@ -139,3 +139,26 @@ def test_invalid_parameters_are_rejected():
         EvolutionParams(method="random")
     with pytest.raises(ParameterError, match="gene_mutation is a probability"):
         EvolutionParams(gene_mutation=1.5)
+    with pytest.raises(ParameterError, match="max_radius must be > 0"):
+        EvolutionParams(max_radius=0.0)
+
+
+def test_lifting_the_radius_rule_lets_vases_grow_wide():
+    """SPEC §10: without the radius-2 rule vases grow wide; with it none passes the limit."""
+    kept = evolve(np.random.default_rng(3), params=EvolutionParams(method="first", generations=40),
+                  weights=FINAL, standardisation=TABLE)
+    lifted = evolve(np.random.default_rng(3), params=EvolutionParams(method="first", generations=40, max_radius=None),
+                    weights=FINAL, standardisation=TABLE)
+    assert (kept.evaluation.max_radius <= 2).all()
+    assert lifted.evaluation.max_radius[0] > 4
+    assert np.array_equal(lifted.fitness, lifted.evaluation.fitness("first", limit=None))  # no -40 anywhere
+    assert (lifted.fitness > -40).all() and lifted.params.to_dict()["max_radius"] is None
+
+
+def test_evaluate_refuses_a_standardisation_of_another_measure_version():
+    from vaserender.errors import WeightsError
+
+    g = sample(np.random.default_rng(0), 3)
+    with pytest.raises(WeightsError, match=r"measure version 1, but vaserender measures with version 2.*calibrate"):
+        evaluate(g, weights=FINAL, standardisation=io.load_standardisation(1))
+    assert len(evaluate(g, weights=FINAL, standardisation=TABLE)) == 3

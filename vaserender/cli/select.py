@@ -26,6 +26,10 @@ def select(vase_file: Path, count: int, threshold: float, weights_spec: str | No
     vase kept so far is at least --threshold, so no two picked vases are closer.
     Picks fewer than K (with a warning) when the file holds fewer distinct designs.
 
+    Each row keeps its record. With --weights the vases are measured again and each
+    row carries the fresh record (measures, scores, `measure_version`); without it
+    the rows' own `fitness` is ranked, which needs every row of one measure version.
+
     \b
     Example:
       vaserender select outputs/archive.jsonl -k 10 -o outputs/picked.jsonl --sheet outputs/picked.png
@@ -47,7 +51,12 @@ def select(vase_file: Path, count: int, threshold: float, weights_spec: str | No
         weights = io.load_weights(weights_spec)
         scored = evaluate(genotypes, weights=weights, standardisation=io.load_standardisation(standardisation))
         score = scored.fitness("final")  # the style score, -40 over the radius limit
+        records = [{**rec, **fresh} for rec, fresh in zip(records, scored.records(ids))]
     else:
+        versions = sorted({str(rec.get("measure_version", "unrecorded")) for rec in records})
+        if len(versions) > 1:
+            raise InputError(f"{vase_file}: rows of measure versions {', '.join(versions)} cannot be ranked "
+                             f"together; pass --weights to measure every vase again")
         values = []
         for rec, line in zip(records, lines):
             v = rec.get("fitness")

@@ -4,6 +4,10 @@ One vase, two views, one record (SPEC §4): the measures are computed once, on t
 as stored; the inverted view has the same style values and the exact negatives of the
 orientation values. Every part of vaserender that scores or shows a vase both ways up
 goes through :func:`evaluate`.
+
+Every record names the measure definition it was computed with
+(:data:`~vaserender.core.measures.MEASURE_VERSION`), and :func:`evaluate` refuses a
+standardisation table of another version: its means and spreads describe other numbers.
 """
 
 from __future__ import annotations
@@ -13,8 +17,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from vaserender.errors import WeightsError
 from vaserender.core.genotype import Genotypes
-from vaserender.core.measures import CHUNK, ORIENTATION_MEASURES, profile_measures
+from vaserender.core.measures import CHUNK, MEASURE_VERSION, ORIENTATION_MEASURES, profile_measures
 from vaserender.core.profile import Profiles, profiles
 from vaserender.core.scores import MAX_RADIUS, Standardisation, Weights, constrained, orientation_score, style_score
 
@@ -70,8 +75,11 @@ class Evaluation:
     def exceeds_max_radius(self) -> np.ndarray:
         return self.max_radius > MAX_RADIUS
 
-    def fitness(self, method: str) -> np.ndarray:
-        """``(n,)`` fitness of the vase as stored under ``method`` (SPEC §6), −40 over the radius limit."""
+    def fitness(self, method: str, *, limit: float | None = MAX_RADIUS) -> np.ndarray:
+        """``(n,)`` fitness of the vase as stored under ``method`` (SPEC §6), −40 over the radius limit.
+
+        ``limit`` is the widest radius allowed; ``None`` lifts the rule (every vase keeps its score).
+        """
         if method == "first":
             score = self.upright.style + self.upright.orientation
         elif method == "final":
@@ -80,7 +88,7 @@ class Evaluation:
             score = np.asarray(self.upright.raw["birkhoff_modified"])
         else:
             raise ValueError(f"method must be one of {FITNESS}, got {method!r}")
-        return constrained(score, self.max_radius)
+        return score if limit is None else constrained(score, self.max_radius, limit=limit)
 
     def __getitem__(self, index) -> "Evaluation":
         """The rows ``index`` (a slice, an index array or a boolean mask)."""
@@ -123,13 +131,15 @@ class Evaluation:
         """One JSON-ready dict per vase: its upright view, the way up it is stored.
 
         ``orientation_score_inverted`` is the other view's orientation score; the
-        preferred orientation is the view with the higher one.
+        preferred orientation is the view with the higher one. ``measure_version`` is
+        the measure definition (:data:`~vaserender.core.measures.MEASURE_VERSION`).
         """
         up = self.upright
         rows = []
         for i, gid in enumerate(ids):
             rows.append({
                 "id": gid,
+                "measure_version": MEASURE_VERSION,
                 "measures": {k: float(v[i]) for k, v in up.raw.items()},
                 "standardised": {k: float(v[i]) for k, v in up.standardised.items()},
                 "style_score": float(up.style[i]),
@@ -168,8 +178,24 @@ def _view_where(which: np.ndarray, a: View, b: View) -> View:
                 style=np.where(which, a.style, b.style), orientation=np.where(which, a.orientation, b.orientation))
 
 
+def check_measure_version(standardisation: Standardisation) -> None:
+    """Refuse a standardisation table computed with another measure definition."""
+    found = standardisation.measure_version
+    if found != MEASURE_VERSION:
+        raise WeightsError(
+            f"the standardisation table is of measure version {found}, but vaserender measures with version "
+            f"{MEASURE_VERSION}: its means and spreads describe other numbers. Use the shipped table (leave out "
+            f"--standardisation) or rebuild yours with `vaserender calibrate -o FILE`"
+        )
+
+
 def evaluate(genotypes: Genotypes, *, weights: Weights, standardisation: Standardisation) -> Evaluation:
-    """Profiles, measures (once) and scores of ``n`` genotypes, upright as stored and inverted."""
+    """Profiles, measures (once) and scores of ``n`` genotypes, upright as stored and inverted.
+
+    Raises :class:`~vaserender.errors.WeightsError` when ``standardisation`` was computed
+    with another measure definition than :data:`~vaserender.core.measures.MEASURE_VERSION`.
+    """
+    check_measure_version(standardisation)
     shapes = profiles(genotypes)
     parts = [profile_measures(_profile_rows(shapes, slice(i, i + CHUNK))) for i in range(0, max(len(shapes), 1), CHUNK)]
     raw = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}

@@ -30,7 +30,7 @@ import numpy as np
 from vaserender.errors import ParameterError
 from vaserender.core.evaluate import FITNESS, Evaluation, evaluate
 from vaserender.core.genotype import BREAK_LOW, BREAK_SPAN, N_GENES, Genotypes, random_break_values, sample
-from vaserender.core.scores import Standardisation, Weights
+from vaserender.core.scores import MAX_RADIUS, Standardisation, Weights
 
 METHODS = FITNESS
 
@@ -53,6 +53,8 @@ class EvolutionParams:
     method's own rule. ``few_points_base`` ``None`` takes the weight table's value.
     ``flip`` is the chance to flip each child before scoring; ``orientation_flip`` the
     final method's chance to turn over a pool member with ``O < 0`` after scoring.
+    ``max_radius`` is the radius rule's limit (a wider vase scores −40); ``None`` lifts
+    the rule, to study what it prevents.
     """
 
     method: str = "final"
@@ -68,6 +70,7 @@ class EvolutionParams:
     penalty: str | None = None
     few_points_base: float | None = None
     few_points_spread: float = 1 / 12
+    max_radius: float | None = MAX_RADIUS
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -83,6 +86,8 @@ class EvolutionParams:
             raise ParameterError(f"penalty must be 'scaled' or 'linear', got {self.penalty!r}")
         if not self.few_points_spread >= 0:
             raise ParameterError(f"few_points_spread must be >= 0, got {self.few_points_spread}")
+        if self.max_radius is not None and not self.max_radius > 0:
+            raise ParameterError(f"max_radius must be > 0 (or None to lift the rule), got {self.max_radius}")
 
     @property
     def evaluations(self) -> int:
@@ -213,7 +218,7 @@ def evolve(
     if len(pop) != params.population:
         raise ValueError(f"initial population has {len(pop)} vases, expected {params.population}")
     scores = evaluate(pop, weights=weights, standardisation=standardisation)
-    fit = scores.fitness(params.method)
+    fit = scores.fitness(params.method, limit=params.max_radius)
     best, mean = [fit.max()], [fit.mean()]
     evaluations = len(pop)
     n_children = params.children_per_parent * params.population
@@ -229,7 +234,7 @@ def evolve(
         pool_scores = Evaluation.concatenate([child_scores, scores])
         if params.method == "final":
             pool, pool_scores, _ = turn_negative(rng, pool, pool_scores, params.orientation_flip)
-        pool_fit = pool_scores.fitness(params.method)
+        pool_fit = pool_scores.fitness(params.method, limit=params.max_radius)
         keep = select(
             pool_fit,
             pool_scores.profiles.radius,

@@ -4,9 +4,9 @@ A run of the GA (:mod:`vaserender.search.ga`) or of MAP-Elites
 (:mod:`vaserender.search.map_elites`) follows from one seed. Its rows are the final
 population or the archive's elites, best first, each with the record it was scored
 with (:meth:`vaserender.core.evaluate.Evaluation.records`: measured as stored, the
-inverted view derived). The run record holds the seed, the weights actually used,
-the parameters, software versions and the per-generation history. Nothing here reads
-or writes files.
+inverted view derived). The run record holds the seed, the measure-definition
+version, the weights actually used, the parameters, software versions and the
+per-generation history. Nothing here reads or writes files.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 
 from vaserender import io
 from vaserender.core.genotype import Genotypes
+from vaserender.core.measures import MEASURE_VERSION
 from vaserender.core.scores import Standardisation, Weights
 from vaserender.search.ga import EvolutionParams, EvolutionResult, evolve, run_weights
 from vaserender.search.map_elites import DESCRIPTORS, MapElitesParams, MapElitesResult, map_elites
@@ -51,6 +52,7 @@ def ga_run(seed: int, *, params: EvolutionParams, weights: Weights, standardisat
         "command": "evolve",
         "seed": seed,
         "method": method,
+        "measure_version": MEASURE_VERSION,
         "weights": result.weights.to_dict(),
         "weights_source": weights.name,
         "parameters": result.params.to_dict(),
@@ -83,6 +85,7 @@ def map_elites_run(seed: int, *, params: MapElitesParams, draw: EvolutionParams,
         "command": "evolve",
         "seed": seed,
         "method": "map-elites",
+        "measure_version": MEASURE_VERSION,
         "weights": drawn.to_dict(),
         "weights_source": weights.name,
         "parameters": {**params.to_dict(), "few_points_base": draw.few_points_base,

@@ -22,6 +22,7 @@ COMMANDS = {
     "evolve": "vaserender.cli.core:evolve",
     "select": "vaserender.cli.select:select",
     "calibrate": "vaserender.cli.core:calibrate",
+    "reproduce": "vaserender.cli.reproduce:reproduce",
     "bench": "vaserender.cli.bench:bench",
     "doctor": "vaserender.cli.doctor:doctor",
     "demo": "vaserender.cli.demo:demo",

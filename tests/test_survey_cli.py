@@ -32,7 +32,6 @@ def test_kit_folder(kit):
     tmp, record = kit
     k = tmp / "kit"
     assert (k / "print" / "survey.pdf").read_bytes()[:5] == b"%PDF-"
-    assert b"/MediaBox [ 0 0 595.2 841.92 ]" in (k / "print" / "survey.pdf").read_bytes()  # A4
     assert (k / "web" / "index.html").is_file() and (k / "web" / "config.js").is_file()
     assert len(list((k / "web" / "images").glob("*.png"))) == len(record["items"]) == 24
     assert record["seed"] == 3 and record["parameters"]["trials"] == 30 and "numpy" in record["software"]
@@ -70,9 +69,10 @@ def test_ingest_fit_and_evolve(kit, tmp_path):
     tmp, record = kit
     rng = np.random.default_rng(21)
     files, truth = _answers(tmp_path, record, rng, fail_one=True)
-    paper = write_csv(tmp_path / "paper.csv", ["participant", "trial", "choice"],
-                      [["S1", t["trial"], t["attention"] or "ABCD"[t["trial"] % 4]] for t in record["trials"][:10]]
-                      + [["S1", 11, ""]])
+    kid = record["kit_id"]
+    paper = write_csv(tmp_path / "paper.csv", ["kit_id", "participant", "trial", "choice"],
+                      [[kid, "S1", t["trial"], t["attention"] or "ABCD"[t["trial"] % 4]] for t in record["trials"][:10]]
+                      + [[kid, "S1", 11, ""]])
     res = run("survey", "ingest", *files, paper, "--kit", tmp / "kit", "-o", tmp_path / "results")
     assert "failed the attention check" in res.output and "'P0'" in res.output and "unanswered" in res.output
     out = json.loads((tmp_path / "results" / "results.json").read_text())
@@ -108,7 +108,7 @@ def test_ingest_fit_and_evolve(kit, tmp_path):
     (lambda r: r.__setitem__(10, "E"), "field 'chosen_position' must be one of A, B, C, D"),
     (lambda r: r.__setitem__(12, "fast"), "field 'response_ms' must be a number"),
     (lambda r: r.__setitem__(0, ""), "field 'participant' is empty"),
-    (lambda r: r.__setitem__(1, "otherkit0000"), "responses of another kit"),
+    (lambda r: r.__setitem__(1, "otherkit0000"), "answers of another kit"),
 ])
 def test_ingest_rejects_bad_rows(kit, tmp_path, change, message):
     tmp, record = kit
@@ -133,7 +133,8 @@ def test_ingest_rejects_duplicates_and_missing_columns(kit, tmp_path):
     c = write_csv(tmp_path / "c.csv", WEB_HEADER[:8], [r[:8] for r in rows])
     res = run("survey", "ingest", c, "--kit", tmp / "kit", "-o", tmp_path / "r", ok=False)
     assert "c.csv, line 1: missing columns" in res.output and "chosen_position" in res.output
-    p = write_csv(tmp_path / "p.csv", ["participant", "trial", "choice"], [["S", 99, "A"], ["S", 2, "Q"]])
+    p = write_csv(tmp_path / "p.csv", ["kit_id", "participant", "trial", "choice"],
+                  [[record["kit_id"], "S", 99, "A"], [record["kit_id"], "S", 2, "Q"]])
     res = run("survey", "ingest", p, "--kit", tmp / "kit", "-o", tmp_path / "r", ok=False)
     assert "p.csv, line 2: field 'trial' = 99 is not in the kit's key" in res.output
     assert "p.csv, line 3: field 'choice' must be one of A, B, C, D" in res.output

@@ -32,27 +32,59 @@ def survey() -> None:
 @click.option("--attention", type=click.IntRange(0, 20), default=2, show_default=True, help="Instructed-response attention checks.")
 @click.option("--web-design", type=click.Choice(["adaptive", "balanced"]), default="adaptive", show_default=True,
               help="Web trials: SPEC §8's adaptive protocol, or the kit's balanced design.")
+@click.option("--views-per-screen", type=click.Choice(["any", "one"]), default="any", show_default=True,
+              help="any: both views of a vase are separate items and may share a screen (SPEC §8); "
+                   "one: at most one view of each vase on a screen.")
 @click.option("--split", help="Only images of this split (train, validation, test).")
-@click.option("--texts", type=click.Path(dir_okay=False, path_type=Path), help="Edited copy of the texts template (consent, instructions...).")
+@click.option("--texts", type=click.Path(dir_okay=False, path_type=Path),
+              help="Edited copy of the texts template (every word the web page and the booklet show).")
+@click.option("--min-rt-ms", type=click.IntRange(0, 60_000), default=300, show_default=True,
+              help="Web: answers sooner than this after a screen is ready are ignored.")
+@click.option("--redirect", metavar="URL", help="Web: send the participant here at the end (e.g. a platform's completion link).")
+@click.option("--results-url", metavar="URL", help="Web: POST the answers as JSON to this endpoint at the end "
+                                                   "(the CSV download and a copy stay as fallbacks).")
+@click.option("--recovery", type=click.FloatRange(0, 1), default=0.8, show_default=True,
+              help="Report the trials a session needs for this Spearman recovery in simulation (0: no report).")
+@click.option("--recovery-share", type=click.FloatRange(0, 1, min_open=True), default=0.95, show_default=True,
+              help="... in this share of simulated sessions.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the design and the positions.")
-def kit(dataset, output, print_kit, web_kit, trials, attention, web_design, split, texts, seed) -> None:
+def kit(dataset, output, print_kit, web_kit, trials, attention, web_design, views_per_screen, split, texts, min_rt_ms,
+        redirect, results_url, recovery, recovery_share, seed) -> None:
     """Write a survey kit for the images of DATASET: 4 vases a trial, positions A-D.
 
     Without --print or --web, both are written. The kit holds kit.json (items,
     trials, seed, parameters, versions) and key.csv (trial, position, image id).
+    Prints how many trials a session needs for the requested recovery (simulated
+    sessions of SPEC §8's protocol with a participant who always picks the best
+    of 4, as the original's validation: a lower bound for real participants), and
+    warns when items go unshown.
 
     \b
     Example:
       vaserender survey kit outputs/ds -o outputs/kit --print --web --trials 60 --seed 1
+      vaserender survey kit outputs/ds -o outputs/kit --web --results-url https://example.org/collect \\
+          --redirect "https://app.prolific.com/submissions/complete?cc=CODE"
     """
     from vaserender.survey.kit import KitParams, make_kit
 
     if not (dataset / "images.parquet").is_file():
         raise UsageError(f"{dataset}: not a dataset folder (no images.parquet)")
+    for name, url in (("--redirect", redirect), ("--results-url", results_url)):
+        if url is not None and not url.lower().startswith(("https://", "http://")):
+            raise UsageError(f"{name} must be an http(s) URL, got {url!r}")
     both = not (print_kit or web_kit)
     params = KitParams(seed=seed, trials=trials, attention=attention, print_kit=print_kit or both, web_kit=web_kit or both,
-                       web_design=web_design, split=split)
+                       web_design=web_design, split=split, views_per_screen=views_per_screen, min_rt_ms=min_rt_ms,
+                       redirect=redirect, results_url=results_url, recovery=recovery, recovery_share=recovery_share)
     record = make_kit(dataset, output, params=params, texts=texts)
+    for w in record["warnings"]:
+        click.echo(f"warning: {w}", err=True)
+    plan = record["plan"]
+    if plan is not None:
+        needed = plan["trials"] if plan["trials"] is not None else "more than 5000"
+        click.echo(f"trials a session needs for Spearman >= {plan['spearman']:g} in {plan['share']:.0%} of "
+                   f"{plan['runs']} simulated sessions of {len(record['items'])} items: {needed} "
+                   f"(a participant without noise; this kit has {record['parameters']['trials']})")
     parts = [p for p, on in (("print/survey.pdf", params.print_kit), ("web/index.html", params.web_kit)) if on]
     click.echo(f"kit {record['kit_id']} in {output}: {len(record['items'])} items, {len(record['trials'])} trials "
                f"({params.attention} attention checks); {', '.join(parts)}")

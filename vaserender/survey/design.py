@@ -21,9 +21,17 @@ session's :class:`~vaserender.survey.prng.SessionRandom`:
    ``|points - s| <= q``, in ascending index order.
 
 The trial is ``[anchor, *others]``; the page shuffles it into screen order.
+
+**Views on one screen.** SPEC §8 makes both orientations of a vase separate items
+and draws the 4 at random, so by default both views of one vase may share a screen.
+With ``groups`` (the vase of each item) a screen shows at most one view per vase:
+the window leaves out the anchor's vase, ``q`` is the smallest integer that puts 3
+other vases in it, and the others are drawn by :func:`draw_apart`.
 """
 
 from __future__ import annotations
+
+from typing import Sequence
 
 import numpy as np
 
@@ -31,10 +39,17 @@ from vaserender.survey import TRIAL_SIZE
 from vaserender.survey.prng import SessionRandom
 
 
-def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, size: int = TRIAL_SIZE) -> np.ndarray:
-    """Trials of ``size`` distinct item indices; ``(n_trials, size)`` int64, positions shuffled."""
+def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, size: int = TRIAL_SIZE,
+                    groups: np.ndarray | None = None) -> np.ndarray:
+    """Trials of ``size`` distinct item indices; ``(n_trials, size)`` int64, positions shuffled.
+
+    ``groups (n_items,)``, when given, keeps items of one group (one vase's two views) apart.
+    """
     if n_items < size:
         raise ValueError(f"a design of {size} items a trial needs at least {size} items, got {n_items}")
+    groups = None if groups is None else np.asarray(groups)
+    if groups is not None and len(np.unique(groups)) < size:
+        raise ValueError(f"keeping groups apart needs at least {size} groups, got {len(np.unique(groups))}")
     if n_trials < 1:
         raise ValueError(f"n_trials must be at least 1, got {n_trials}")
     shown = np.zeros(n_items, dtype=np.int64)
@@ -47,6 +62,8 @@ def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, si
             partners = met[:, chosen].sum(axis=1) if chosen else np.zeros(n_items)
             key = shown * (size * n_trials + 1.0) + partners + jitter
             key[chosen] = np.inf
+            if groups is not None and chosen:
+                key[np.isin(groups, groups[chosen])] = np.inf
             pick = int(np.argmin(key))
             chosen.append(pick)
         idx = np.array(chosen)
@@ -56,8 +73,25 @@ def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, si
     return trials
 
 
-def adaptive_choose(*, points: np.ndarray, tests: np.ndarray, random: SessionRandom, size: int = TRIAL_SIZE) -> np.ndarray:
-    """The next trial of one session: ``points, tests (n_items,)`` -> ``(size,)`` item indices, anchor first."""
+def draw_apart(random: SessionRandom, seq: Sequence[int], k: int, groups: Sequence[int]) -> list[int]:
+    """``k`` members of ``seq`` of ``k`` different groups: pick ``seq[below(len)]``, drop its group, repeat."""
+    pool = list(seq)
+    out = []
+    for _ in range(k):
+        if not pool:
+            raise ValueError(f"cannot draw {k} items of different groups from {len(seq)}")
+        pick = pool[random.below(len(pool))]
+        out.append(pick)
+        pool = [i for i in pool if groups[i] != groups[pick]]
+    return out
+
+
+def adaptive_choose(*, points: np.ndarray, tests: np.ndarray, random: SessionRandom, size: int = TRIAL_SIZE,
+                    groups: np.ndarray | None = None) -> np.ndarray:
+    """The next trial of one session: ``points, tests (n_items,)`` -> ``(size,)`` item indices, anchor first.
+
+    ``groups (n_items,)``, when given: at most one item of each group (see the module docstring).
+    """
     points = np.asarray(points, dtype=float)
     tests = np.asarray(tests, dtype=float)
     if points.ndim != 1 or points.shape != tests.shape:
@@ -67,6 +101,17 @@ def adaptive_choose(*, points: np.ndarray, tests: np.ndarray, random: SessionRan
     fewest = np.flatnonzero(tests == tests.min())
     anchor = int(fewest[random.below(len(fewest))])
     distance = np.abs(points - points[anchor])
+    if groups is not None:
+        groups = np.asarray(groups)
+        others = np.flatnonzero(groups != groups[anchor])
+        nearest = {}
+        for i in others:
+            nearest[groups[i]] = min(nearest.get(groups[i], np.inf), distance[i])
+        if len(nearest) < size - 1:
+            raise ValueError(f"a trial of {size} items of different groups needs {size} groups, got {len(nearest) + 1}")
+        q = np.ceil(sorted(nearest.values())[size - 2])
+        window = [int(i) for i in others if distance[i] <= q]
+        return np.array([anchor, *draw_apart(random, window, size - 1, groups)], dtype=np.int64)
     q = np.ceil(np.partition(distance, size - 1)[size - 1])
     window = [int(i) for i in np.flatnonzero(distance <= q) if i != anchor]
     return np.array([anchor, *random.draw(window, size - 1)], dtype=np.int64)

@@ -6,6 +6,14 @@
 * :func:`logit_weights`: a conditional-logit fit of the choices on the standardised
   measures of the shown items (``statsmodels`` ``ConditionalLogit``); its
   coefficients are weights (log-odds per standard deviation) with standard errors.
+
+Both fits guard their result with notes (and ``summary["trustworthy"]``) when it
+should not steer evolution: too few data for the number of measures (logit: fewer
+than :data:`TRIALS_PER_MEASURE` trials a measure, the events-per-variable rule of
+thumb; Spearman: fewer than :data:`MIN_VASES` vases with a score), or weights that
+are all indistinguishable from 0 (logit: the likelihood-ratio test of all weights
+against 0, or every single weight, at p >= :data:`NULL_ALPHA`; Spearman: no style or
+orientation measure passes the cut-off and smoothness is not significant either).
 """
 
 from __future__ import annotations
@@ -17,6 +25,12 @@ import numpy as np
 
 #: SPEC §9's cut-off on the p-value of a correlation.
 P_CUTOFF = 0.2
+#: The level below which a weight (or all weights together) differs from 0.
+NULL_ALPHA = 0.05
+#: Logit: trials a measure below which the data are too few.
+TRIALS_PER_MEASURE = 10
+#: Spearman: vases below which the data are too few.
+MIN_VASES = 20
 
 
 def measure_groups(names: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
@@ -92,7 +106,7 @@ class WeightFit:
     weights: Mapping[str, float]
     details: Mapping[str, Mapping[str, float | None]]  # per measure: correlation / se / p_value ...
     notes: tuple[str, ...]
-    summary: Mapping[str, float]
+    summary: Mapping[str, float | bool]  # numbers of the fit; "trustworthy": False when a guard spoke
 
 
 def spearman_weights(
@@ -132,8 +146,17 @@ def spearman_weights(
         keep = cut is None or p < cut
         weights[name] = rho if keep else 0.0
         details[name] = {"correlation": rho, "p_value": p, "n": int(ok.sum()), "kept": bool(keep), "test": alternative}
-    return WeightFit(method="spearman", weights=weights, details=details, notes=tuple(notes),
-                     summary={"vases": float(len(upright)), "cutoff": cutoff})
+    scored = int(np.isfinite(best).sum())
+    guards = []
+    if scored < MIN_VASES:
+        guards.append(f"too few data: {scored} vases with a score (fewer than {MIN_VASES}); the correlations are unreliable")
+    cut_kept = [n for n in names if n not in smooth and details[n].get("kept")]
+    smooth_p = [details[n]["p_value"] for n in smooth if details[n].get("p_value") is not None]
+    if not cut_kept and all(p >= NULL_ALPHA for p in smooth_p):
+        guards.append(f"no weight is distinguishable from 0: no style or orientation measure passes p < {cutoff:g} and "
+                      f"smoothness has p >= {NULL_ALPHA:g}; the scores look like noise, do not evolve with these weights")
+    return WeightFit(method="spearman", weights=weights, details=details, notes=tuple(notes + guards),
+                     summary={"vases": float(len(upright)), "cutoff": cutoff, "trustworthy": not guards})
 
 
 def conditional_logit(*, features: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -187,7 +210,7 @@ def logit_weights(*, names: Sequence[str], features: np.ndarray, chosen: np.ndar
     ``statsmodels`` (``ConditionalLogit``, same estimate, slower). A measure that is
     constant within every trial cannot be identified: it gets weight 0 and a note.
     """
-    from scipy.stats import norm
+    from scipy.stats import chi2, norm
 
     features = np.asarray(features, dtype=float)
     chosen = np.asarray(chosen, dtype=np.int64)
@@ -218,8 +241,21 @@ def logit_weights(*, names: Sequence[str], features: np.ndarray, chosen: np.ndar
         else:
             weights[name] = 0.0
             details[name] = {"weight": 0.0, "se": None, "z": None, "p_value": None}
-    summary = {"trials": float(n), "log_likelihood": float(llf), "null_log_likelihood": float(-n * np.log(k))}
-    return WeightFit(method="logit", weights=weights, details=details, notes=tuple(notes), summary=summary)
+    null = float(-n * np.log(k))
+    free = int(usable.sum())
+    lr_p = float(chi2.sf(max(2 * (llf - null), 0.0), free)) if free else 1.0
+    singles = [d["p_value"] for d in details.values() if d["p_value"] is not None]
+    guards = []
+    if n < TRIALS_PER_MEASURE * m:
+        guards.append(f"too few data: {n} trials for {m} measures (fewer than {TRIALS_PER_MEASURE} a measure); "
+                      f"the weights are unreliable")
+    if lr_p >= NULL_ALPHA or all(p >= NULL_ALPHA for p in singles):
+        smallest = f"{min(singles):.2g}" if singles else "none"
+        guards.append(f"no weight is distinguishable from 0 (all weights against 0: likelihood-ratio p = {lr_p:.2g}; "
+                      f"smallest single p = {smallest}); the choices look like noise, do not evolve with these weights")
+    summary = {"trials": float(n), "log_likelihood": float(llf), "null_log_likelihood": null,
+               "likelihood_ratio_p": lr_p, "trustworthy": not guards}
+    return WeightFit(method="logit", weights=weights, details=details, notes=tuple(notes + guards), summary=summary)
 
 
 def _statsmodels_logit(x: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

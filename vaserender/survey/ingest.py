@@ -1,36 +1,49 @@
 """Reading survey responses: the web kit's CSV files and answer sheets typed from paper.
 
-Every row is checked against the kit (``kit.json``): unknown ids, a chosen id that
-is not the item at the chosen position, a trial answered twice, a missing field or
-column are errors that name the file, line and field; an empty answer on a paper
-sheet and failed attention checks are warnings, and what they exclude is counted.
-Nothing is dropped without a message.
+Every row is checked against the kit (``kit.json``): answers of another kit, unknown
+ids, a chosen id that is not the item at the chosen position, a trial number outside
+the participant's session, a trial answered twice, a participant code with control
+characters, a missing field or column are errors that name the file, line and field;
+an empty answer on a paper sheet, a web screen skipped because its pictures did not
+load, an incomplete session and failed attention checks are warnings, and what they
+exclude is counted. A file given twice, or one identical to another, is read once and
+reported once. Nothing is dropped without a message.
 
 Formats (header row required; extra columns are kept out of the way):
 
-* web: ``participant, trial, item_A, item_B, item_C, item_D, chosen_position,
-  chosen_id, response_ms, attention_check, attention_passed`` (+ ``kit_id``,
-  ``session_seed``, ``design_education``, ``design``);
-* paper: ``participant, trial, choice`` (``choice`` one of A–D, the trial numbers
-  of the kit's ``key.csv``; + optional ``design_education``).
+* web: ``kit_id, participant, trial, item_A, item_B, item_C, item_D, chosen_position,
+  chosen_id, response_ms, attention_check, attention_passed`` (+ ``status``,
+  ``session_seed``, ``design_education``, ``design``, ``study``, ``session``, ...);
+  or the JSON document the web page POSTs to a results endpoint (its ``csv``);
+* paper: ``kit_id, participant, trial, choice`` (``choice`` one of A–D, the trial
+  numbers of the kit's ``key.csv``; + optional ``design_education``), as in the
+  kit's ``print/answers_template.csv``.
 """
 
 from __future__ import annotations
 
 import csv
 import hashlib
+import json
+import unicodedata
 from dataclasses import dataclass, field
+from io import StringIO
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from vaserender import io
 from vaserender.errors import InputError, InvalidRows
 from vaserender.survey import POSITIONS
+from vaserender.survey.kit import kit_digest
 
-WEB_COLUMNS = ("participant", "trial", "item_A", "item_B", "item_C", "item_D", "chosen_position", "chosen_id",
+WEB_COLUMNS = ("kit_id", "participant", "trial", "item_A", "item_B", "item_C", "item_D", "chosen_position", "chosen_id",
                "response_ms", "attention_check", "attention_passed")
-PAPER_COLUMNS = ("participant", "trial", "choice")
+PAPER_COLUMNS = ("kit_id", "participant", "trial", "choice")
+#: Web ``status`` of a screen whose pictures did not load (no answer was accepted).
+IMAGES_FAILED = "images_failed"
+RESPONSES_FORMAT = "vaserender-survey-responses"
 MAX_ERRORS = 20
 
 
@@ -46,6 +59,8 @@ class Choice:
     attention: str | None  # the instructed position of an attention check, else None
     source: str  # "file, line 3"
     design_education: str = ""
+    study: str = ""
+    session: str = ""
 
     @property
     def passed(self) -> bool | None:
@@ -62,14 +77,56 @@ class Responses:
 
 
 def read_kit(folder: Path) -> dict[str, Any]:
-    """The kit record (``kit.json``) of a kit folder."""
-    from vaserender import io
-
+    """The kit record (``kit.json``) of a kit folder, checked: its shape, and its kit id
+    against its contents (a kit edited after it was made is refused)."""
     path = Path(folder) / "kit.json"
     kit = io.read_json(path)
     if not isinstance(kit, dict) or kit.get("format") != "vaserender-survey-kit" or not isinstance(kit.get("items"), list):
         raise InputError("not a vaserender survey kit (expected format 'vaserender-survey-kit' and an 'items' list)", file=path)
+    problem = _kit_problem(kit)
+    if problem:
+        raise InputError(f"damaged survey kit: {problem}", file=path)
+    if kit_digest(kit) != kit["kit_id"]:
+        raise InputError(f"its contents do not match its kit id {kit['kit_id']!r}: kit.json was edited after the kit "
+                         f"was made (make the kit again with `vaserender survey kit`)", file=path)
     return kit
+
+
+def _kit_problem(kit: Mapping[str, Any]) -> str:
+    """What is wrong with the shape of a kit record, or ""."""
+    if not isinstance(kit.get("kit_id"), str) or not kit["kit_id"]:
+        return "'kit_id' must be a non-empty string"
+    if kit.get("version", 1) not in (1, 2):
+        return f"unknown kit format version {kit.get('version')!r} (this vaserender reads versions 1 and 2)"
+    if not isinstance(kit.get("parameters"), dict) or not isinstance(kit["parameters"].get("trials"), int):
+        return "'parameters' must hold the number of 'trials'"
+    if not isinstance(kit.get("dataset"), dict):
+        return "'dataset' must be an object"
+    if kit.get("version", 1) >= 2 and not isinstance(kit.get("measure_version"), int):
+        return "'measure_version' must be an integer"
+    ids = set()
+    for k, it in enumerate(kit["items"]):
+        if not isinstance(it, dict) or not isinstance(it.get("image_id"), str) or not isinstance(it.get("vase_id"), str):
+            return f"items[{k}] must be an object with 'image_id' and 'vase_id'"
+        if not isinstance(it.get("standardised"), dict):
+            return f"items[{k}] lacks its 'standardised' measures"
+        ids.add(it["image_id"])
+    if len(ids) != len(kit["items"]):
+        return "two items share an image id"
+    trials = kit.get("trials")
+    if not isinstance(trials, list):
+        return "'trials' must be a list"
+    for k, t in enumerate(trials):
+        if (not isinstance(t, dict) or not isinstance(t.get("trial"), int) or not isinstance(t.get("items"), list)
+                or len(t["items"]) != len(POSITIONS) or not set(t["items"]) <= ids
+                or t.get("attention") not in (None, *POSITIONS)):
+            return f"trials[{k}] must have a 'trial' number, {len(POSITIONS)} known 'items' and 'attention' null or A-D"
+    return ""
+
+
+def session_length(kit: Mapping[str, Any]) -> int:
+    """Screens of one session (web) or trials of one booklet (paper): scored trials plus attention checks."""
+    return len(kit.get("trials", []))
 
 
 def read_responses(paths: Sequence[Path], *, kit: Mapping[str, Any]) -> Responses:
@@ -79,10 +136,22 @@ def read_responses(paths: Sequence[Path], *, kit: Mapping[str, Any]) -> Response
     out = Responses()
     errors: list[InputError] = []
     seen: dict[tuple[str, int], str] = {}
+    screens: dict[tuple[str, str], set[int]] = {}  # (kind, participant) -> trial numbers in the files
+    read: dict[Path, Path] = {}
+    digests: dict[str, Path] = {}
     for path in paths:
         path = Path(path)
-        rows, header = _read_csv(path)
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if path.resolve() in read:
+            out.warnings.append(f"{path}: given more than once; read once")
+            continue
+        read[path.resolve()] = path
+        text = _read_text(path)
+        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+        if digest in digests:
+            out.warnings.append(f"{path}: identical to {digests[digest]}; skipped (the same answers twice)")
+            continue
+        digests[digest] = path
+        rows, header = _read_csv(path, text=_responses_csv(path, text))
         if set(WEB_COLUMNS) <= set(header):
             kind = "web"
         elif set(PAPER_COLUMNS) <= set(header):
@@ -97,31 +166,74 @@ def read_responses(paths: Sequence[Path], *, kit: Mapping[str, Any]) -> Response
         for line, row in rows:
             where = f"{path}, line {line}"
             try:
-                choice = _web_row(row, where, known, kit) if kind == "web" else _paper_row(row, where, key, out.warnings)
+                choice = _web_row(row, where, known, kit, out.warnings) if kind == "web" else _paper_row(row, where, key, kit, out.warnings)
             except InputError as err:  # the row helpers know the field; the location is added here
                 errors.append(err.at(file=path, line=line))
                 continue
-            if choice is None:
-                continue
-            ident = (choice.participant, choice.trial)
+            participant, trial = row["participant"], int(row["trial"])
+            ident = (participant, trial)
             if ident in seen:
-                errors.append(InputError(f"participant {choice.participant!r} trial {choice.trial} repeats {seen[ident]}",
+                errors.append(InputError(f"participant {participant!r} trial {trial} repeats {seen[ident]}",
                                          file=path, line=line))
                 continue
             seen[ident] = where
-            out.choices.append(choice)
+            screens.setdefault((kind, participant), set()).add(trial)
+            if choice is not None:
+                out.choices.append(choice)
     if errors:
         raise InvalidRows("invalid response rows", errors=errors, shown=MAX_ERRORS)
+    total = session_length(kit)
+    for (kind, participant), trials in sorted(screens.items()):
+        if len(trials) < total:
+            missing = sorted(set(range(1, total + 1)) - trials)
+            out.warnings.append(f"participant {participant!r} ({kind}): incomplete session, {len(trials)} of {total} "
+                                f"{'screens' if kind == 'web' else 'trials'} in the files ({len(missing)} missing: "
+                                f"{_ranges(missing)})")
     if not out.choices:
         raise InputError("the response files hold no answered trials")
     return out
 
 
-def _read_csv(path: Path) -> tuple[list[tuple[int, dict[str, str]]], list[str]]:
+def _ranges(numbers: list[int]) -> str:
+    """``[1, 2, 3, 7]`` -> ``"1-3, 7"``."""
+    parts, start = [], None
+    for k, v in enumerate(numbers):
+        if start is None:
+            start = v
+        if k + 1 == len(numbers) or numbers[k + 1] != v + 1:
+            parts.append(f"{start}" if start == v else f"{start}-{v}")
+            start = None
+    return ", ".join(parts)
+
+
+def _read_text(path: Path) -> str:
     if not path.is_file():
         raise InputError("no such file", file=path)
     try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
+        return path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", file=path) from None
+
+
+def _responses_csv(path: Path, text: str) -> str:
+    """The CSV text of a response file: the file itself, or the ``csv`` of a web page's JSON document."""
+    if path.suffix.lower() != ".json":
+        return text
+    try:
+        doc = json.loads(text)
+    except ValueError as err:
+        raise InputError(f"not valid JSON ({err})", file=path) from None
+    if not isinstance(doc, dict) or doc.get("format") != RESPONSES_FORMAT or not isinstance(doc.get("csv"), str):
+        raise InputError(f"not the web survey's results document (expected format {RESPONSES_FORMAT!r} and a 'csv' text)",
+                         file=path)
+    return doc["csv"]
+
+
+def _read_csv(path: Path, *, text: str | None = None) -> tuple[list[tuple[int, dict[str, str]]], list[str]]:
+    if text is None:
+        text = _read_text(path)
+    try:
+        with StringIO(text, newline="") as f:
             reader = csv.reader(f)
             try:
                 header = [h.strip() for h in next(reader)]
@@ -139,8 +251,6 @@ def _read_csv(path: Path) -> tuple[list[tuple[int, dict[str, str]]], list[str]]:
                     raise InputError(f"{len(values)} fields but the header has {len(header)}", file=path, line=line)
                 values = values + [""] * (len(header) - len(values))
                 rows.append((line, {h: v.strip() for h, v in zip(header, values)}))
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", file=path) from None
     except csv.Error as err:
         raise InputError(f"not a readable CSV file ({err})", file=path) from None
     return rows, header
@@ -171,17 +281,43 @@ def _position(text: str, name: str) -> int:
     return POSITIONS.index(letter)
 
 
-def _web_row(row, where, known, kit) -> Choice:
-    participant = _required(row, "participant")
+def _participant(row: Mapping[str, str]) -> str:
+    name = _required(row, "participant")
+    bad = [ch for ch in name if unicodedata.category(ch) in ("Cc", "Cf")]
+    if bad:
+        raise InputError(f"holds control characters ({', '.join(sorted({f'U+{ord(ch):04X}' for ch in bad}))}): "
+                         f"{name!r}", field="participant")
+    return name
+
+
+def _kit_id(row: Mapping[str, str], kit: Mapping[str, Any]) -> None:
+    value = _required(row, "kit_id")
+    if value != kit["kit_id"]:
+        raise InputError(f"is {value!r} but the kit is {kit['kit_id']!r} (answers of another kit)", field="kit_id")
+
+
+def _web_row(row, where, known, kit, warnings) -> Choice | None:
+    _kit_id(row, kit)
+    participant = _participant(row)
     trial = _trial_number(row)
-    if row.get("kit_id") and kit.get("kit_id") and row["kit_id"] != kit["kit_id"]:
-        raise InputError(f"is {row['kit_id']!r} but the kit is {kit['kit_id']!r} (responses of another kit?)", field="kit_id")
+    total = session_length(kit)
+    if trial > total:
+        raise InputError(f"= {trial} is outside the session (screens 1..{total})", field="trial")
     items = tuple(_required(row, f"item_{p}") for p in POSITIONS)
     for p, item in zip(POSITIONS, items):
         if item not in known:
             raise InputError(f"holds an unknown image id {item!r} (not in the kit)", field=f"item_{p}")
     if len(set(items)) != len(items):
         raise InputError("the four items of a trial must differ")
+    if row.get("status", "") == IMAGES_FAILED:
+        if row.get("chosen_position", ""):
+            raise InputError(f"must be empty on a screen whose pictures did not load (status {IMAGES_FAILED})",
+                             field="chosen_position")
+        warnings.append(f"{where}: participant {participant!r} screen {trial}: its pictures did not load "
+                        f"({row.get('image_errors') or '?'} failed loads); no answer, not scored")
+        return None
+    if row.get("status", "") not in ("", "answered"):
+        raise InputError(f"must be answered or {IMAGES_FAILED}, got {row['status']!r}", field="status")
     slot = _position(_required(row, "chosen_position"), "chosen_position")
     chosen_id = _required(row, "chosen_id")
     if chosen_id != items[slot]:
@@ -200,11 +336,13 @@ def _web_row(row, where, known, kit) -> Choice:
     if attention is not None and recorded not in ("", "true", "false", "1", "0", "pass", "fail"):
         raise InputError(f"must be true or false, got {recorded!r}", field="attention_passed")
     return Choice(participant=participant, trial=trial, items=items, chosen=slot, response_ms=ms, attention=attention,
-                  source=where, design_education=row.get("design_education", ""))
+                  source=where, design_education=row.get("design_education", ""), study=row.get("study", ""),
+                  session=row.get("session", ""))
 
 
-def _paper_row(row, where, key, warnings) -> Choice | None:
-    participant = _required(row, "participant")
+def _paper_row(row, where, key, kit, warnings) -> Choice | None:
+    _kit_id(row, kit)
+    participant = _participant(row)
     trial = _trial_number(row)
     if trial not in key:
         raise InputError(f"= {trial} is not in the kit's key (trials 1..{max(key) if key else 0})", field="trial")
@@ -223,11 +361,13 @@ def screen_attention(responses: Responses, *, max_failed: int) -> tuple[list[Cho
     ``max_failed`` checks excluded (each named in a warning)."""
     failed: dict[str, int] = {}
     checks: dict[str, int] = {}
+    reasons: dict[str, list[str]] = {}
     for c in responses.choices:
         if c.attention is not None:
             checks[c.participant] = checks.get(c.participant, 0) + 1
             if not c.passed:
                 failed[c.participant] = failed.get(c.participant, 0) + 1
+                reasons.setdefault(c.participant, []).append(f"trial {c.trial}: asked {c.attention}, chose {POSITIONS[c.chosen]}")
                 responses.warnings.append(f"{c.source}: participant {c.participant!r} failed the attention check of "
                                           f"trial {c.trial} (asked {c.attention}, chose {POSITIONS[c.chosen]})")
     excluded = sorted(p for p, n in failed.items() if n > max_failed)
@@ -246,7 +386,10 @@ def screen_attention(responses: Responses, *, max_failed: int) -> tuple[list[Cho
         "scored_trials": len(kept),
     }
     if not kept:
-        raise InputError("no trials left to score after removing attention checks and excluded participants")
+        why = "; ".join(f"participant {p!r} failed {failed[p]} of {checks[p]} attention checks ({', '.join(reasons[p])})"
+                        for p in excluded)
+        raise InputError("no trials left to score after removing attention checks and excluded participants"
+                         + (f" (--max-failed {max_failed}): {why}" if why else " (the files hold attention checks only)"))
     return kept, stats
 
 

@@ -71,10 +71,12 @@ def record_choice(points: np.ndarray, tests: np.ndarray, items: np.ndarray, chos
     points[chosen] += WIN_POINTS - LOSS_POINTS
 
 
-def simulate(truth: np.ndarray, *, params: SimulationParams, rng: np.random.Generator) -> SimulationResult:
+def simulate(truth: np.ndarray, *, params: SimulationParams, rng: np.random.Generator,
+             groups: np.ndarray | None = None) -> SimulationResult:
     """Run ``params.runs`` independent sessions of the adaptive protocol on ``truth (n_items,)``.
 
-    ``rng`` draws each session's seed (first, all runs at once) and the participant's noise.
+    ``rng`` draws each session's seed (first, all runs at once) and the participant's noise;
+    ``groups (n_items,)`` keeps items of one group off a shared screen (``adaptive_choose``).
     """
     truth = np.asarray(truth, dtype=float)
     if truth.ndim != 1 or truth.size < params.size:
@@ -89,7 +91,7 @@ def simulate(truth: np.ndarray, *, params: SimulationParams, rng: np.random.Gene
     for r in range(runs):
         random = SessionRandom(int(seeds[r]))
         while done[r] < params.max_trials and points[r].std() < params.target_std:
-            pick = adaptive_choose(points=points[r], tests=tests[r], random=random, size=params.size)
+            pick = adaptive_choose(points=points[r], tests=tests[r], random=random, size=params.size, groups=groups)
             pick = np.array(random.shuffle(pick))  # screen order, as the page draws it
             utility = truth[pick]
             if params.noise > 0:
@@ -112,3 +114,54 @@ def spearman_rows(scores: np.ndarray, truth: np.ndarray) -> np.ndarray:
     denom = np.sqrt((a**2).sum(axis=1) * (b**2).sum())
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(denom > 0, (a * b).sum(axis=1) / np.where(denom > 0, denom, 1), 0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoveryPlan:
+    """The trials per session that :func:`simulate` needs for a recovery target.
+
+    ``trials`` is the smallest number of scored trials (None: not reached by
+    ``max_trials``) at which at least ``share`` of ``runs`` sessions give a Spearman
+    correlation of at least ``spearman`` with the truth; ``reached`` is that share.
+    """
+
+    spearman: float
+    share: float
+    runs: int
+    noise: float
+    trials: int | None
+    reached: float
+
+
+def trials_needed(truth: np.ndarray, *, spearman: float = 0.8, share: float = 0.95, runs: int = 100, noise: float = 0.0,
+                  max_trials: int = 5000, seed: int = 0, groups: np.ndarray | None = None) -> RecoveryPlan:
+    """Smallest session length (scored trials) that recovers ``truth (n_items,)`` as asked.
+
+    Each candidate length runs ``runs`` sessions of exactly that many trials with the
+    same seed (common random numbers); lengths are doubled from ``ceil(n / 4)`` until
+    the target holds, then bisected.
+    """
+    truth = np.asarray(truth, dtype=float)
+
+    def achieved(n_trials: int) -> float:
+        params = SimulationParams(runs=runs, target_std=np.inf, max_trials=n_trials, noise=noise)
+        result = simulate(truth, params=params, rng=np.random.default_rng(seed), groups=groups)
+        return float(np.mean(result.spearman >= spearman))
+
+    def plan(trials: int | None, reached: float) -> RecoveryPlan:
+        return RecoveryPlan(spearman=spearman, share=share, runs=runs, noise=noise, trials=trials, reached=reached)
+
+    low, high = 0, max(1, -(-truth.size // TRIAL_SIZE))
+    while (got := achieved(high)) < share:
+        if high >= max_trials:
+            return plan(None, got)
+        low, high = high, min(2 * high, max_trials)
+    best = got
+    while high - low > 1:
+        mid = (low + high) // 2
+        value = achieved(mid)
+        if value >= share:
+            high, best = mid, value
+        else:
+            low = mid
+    return plan(high, best)

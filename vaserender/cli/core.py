@@ -107,6 +107,7 @@ def measure(genotype_file: Path, output: Path, weights_spec: str, standardisatio
 @click.option("--penalty", type=click.Choice(["scaled", "linear"]), default=None, help="Similarity penalty rule; default: the method's.")
 @click.option("--few-points-base", type=float, default=None, help="Final method: base weight of few_points (default: the table's, 0.1).")
 @click.option("--few-points-spread", type=click.FloatRange(0), default=1 / 12, show_default=True, help="Final method: std of the random part of the few_points weight.")
+@click.option("--few-points-as-is", is_flag=True, help="Final method: use the weights' few_points weight unchanged (no random draw), e.g. a fitted one.")
 @click.option("--initial", type=click.Path(path_type=Path), default=None, help="Start from these genotypes instead of a random population.")
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None)
 @click.option("-o", "--output", type=OUTPUT, required=True, help="JSONL/Parquet of the final population (map-elites: the archive); a .run.json record is written beside it.")
@@ -141,6 +142,12 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
     from vaserender import io
 
     check_output(output)
+    if options.pop("few_points_as_is"):
+        ctx = click.get_current_context()
+        for name in ("few_points_base", "few_points_spread"):
+            if ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
+                raise UsageError(f"--few-points-as-is takes the weights' few_points weight; it excludes --{name.replace('_', '-')}")
+        options["few_points_spread"] = 0.0
     qd_options = {"descriptors": descriptors, "cells": cells, "emitter": emitter, "emitters": emitters,
                   "batch_size": batch_size, "iterations": iterations, "sigma": sigma}
     if method == "map-elites":
@@ -162,6 +169,8 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
     if initial_genotypes is not None and len(initial_genotypes) != params.population:
         raise UsageError(f"{initial}: holds {len(initial_genotypes)} vases but --population is {params.population}")
     run = ga_run(seed, params=params, weights=weights, standardisation=table, initial=initial_genotypes)
+    if method == "final":
+        click.echo(few_points_line(weights, run.record["weights"], options), err=True)
     record = {**run.record, "initial": str(initial) if initial else None,
               "standardisation": _standardisation_source(standardisation), "output": output.name}
     record_path = run_record_path(output)
@@ -170,6 +179,16 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
         io.write_records(output, run.rows)
     click.echo(f"evolved {len(run.rows)} vases ({method}, {params.generations} generations, {run.seconds:.2f} s): "
                f"best fitness {run.result.fitness[0]:.4f}; wrote {output} and {record_path}")
+
+
+def few_points_line(weights, drawn: dict, options: dict) -> str:
+    """The stderr line that states the ``few_points`` weight a final-method run drew (SPEC §6)."""
+    base = weights.get("few_points") if options["few_points_base"] is None else options["few_points_base"]
+    spread = options["few_points_spread"]
+    if spread == 0:
+        return f"few_points weight {drawn['few_points']:.4f}, used as given (no random draw)"
+    return (f"few_points weight {drawn['few_points']:.4f}, drawn as {base:g} + {spread:.3g} x N(0, 1) "
+            f"(the weights gave {weights.get('few_points'):g}; --few-points-as-is uses it unchanged)")
 
 
 def _evolve_map_elites(*, weights_spec, seed, initial, standardisation, output, plot, options, qd_options) -> None:
@@ -201,6 +220,7 @@ def _evolve_map_elites(*, weights_spec, seed, initial, standardisation, output, 
     weights = io.load_weights(weights_spec or "final")
     run = map_elites_run(seed, params=params, draw=draw, weights=weights,
                          standardisation=io.load_standardisation(standardisation))
+    click.echo(few_points_line(weights, run.record["weights"], options), err=True)
     result = run.result
     if not len(result.elites):
         raise UsageError("the archive holds no valid vase (every one exceeded the maximum radius)")

@@ -43,7 +43,8 @@ def balanced_design(*, n_items: int, n_trials: int, rng: np.random.Generator, si
                     groups: np.ndarray | None = None) -> np.ndarray:
     """Trials of ``size`` distinct item indices; ``(n_trials, size)`` int64, positions shuffled.
 
-    ``groups (n_items,)``, when given, keeps items of one group (one vase's two views) apart.
+    ``groups (n_items,)``, when given, keeps items of one group (one vase's two views) apart;
+    the counts may then differ by two where the least-shown items are each other's twins.
     """
     if n_items < size:
         raise ValueError(f"a design of {size} items a trial needs at least {size} items, got {n_items}")

@@ -36,7 +36,8 @@ def dataset() -> None:
 @click.option("--size", type=int, help="Image side in pixels (default 512).")
 @click.option("--seed", type=click.IntRange(0), help="Job seed (default 0).")
 @click.option("--weights", "weights_spec", help="Weights for the scores in the tables (default final).")
-@click.option("--formats", "formats", help="Output formats, comma-separated (default imagefolder,parquet; a wrong name lists them all).")
+@click.option("--formats", "formats", help="Output formats, comma-separated (default imagefolder,parquet; also webdataset, exr, aov-png; a wrong name lists them all).")
+@click.option("--shard-size", "shard_size", help="WebDataset shard size: images per shard (default 1000) or a size such as 64MB.")
 @click.option("--exr/--no-exr", default=None, help="Add (or drop) the exr format: linear EXR files with AOVs.")
 @click.option("--webdataset/--no-webdataset", default=None, help="Add (or drop) the webdataset format: tar shards.")
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True, help="Embedded worker processes (cores are shared between them).")
@@ -45,7 +46,7 @@ def dataset() -> None:
 @click.option("--recycle-after", type=click.IntRange(0), default=0, show_default=True, help="Rebuild a worker's renderer after this many items (0: never).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control, genotypes, studio, quality, size,
-          seed, weights_spec, formats, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
+          seed, weights_spec, formats, shard_size, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
     """Build a dataset from CONFIG.toml and/or flags; run it again to resume.
 
     Items are vases, each rendered upright and inverted. A folder that holds a
@@ -62,7 +63,8 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
         if path:
             sources.append({"kind": kind, "path": str(path)})
     overrides = {k: v for k, v in (("studio", studio), ("quality", quality), ("size", size), ("seed", seed),
-                                   ("weights", weights_spec), ("exr", exr), ("webdataset", webdataset)) if v is not None}
+                                   ("weights", weights_spec), ("exr", exr), ("webdataset", webdataset),
+                                   ("shard_size", shard_size)) if v is not None}
     if formats is not None:
         overrides["formats"] = list(name_list(formats))
     if sources:

@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from vaserender import io
+from vaserender.core.measures import MEASURE_VERSION
 from vaserender.errors import JobError, Interrupted
 from vaserender.data.compact import compact
 from vaserender.data.farm import DaskExecutor, EmbeddedExecutor, RenderSettings, append_line, run_items
-from vaserender.data.formats import needs_aovs
 from vaserender.data.job import Item, JobSpec, make_items
 from vaserender.data.jobfile import parse_spec, spec_from_record
 from vaserender.data.sidecars import read_sidecars, valid_sidecar
@@ -133,7 +133,7 @@ def prepare_folder(root: Path, spec: JobSpec, n_items: int, provenance: list) ->
     root.mkdir(parents=True, exist_ok=True)
     io.write_json(job_file, {
         "spec_hash": spec.hash, "spec": spec.to_dict(), "items": n_items, "sources": provenance,
-        "software": _software(),
+        "software": _software(), "measure_version": MEASURE_VERSION,
     })
     return False
 
@@ -195,7 +195,8 @@ def build(
 
     cores = os.cpu_count() or 1
     settings = RenderSettings(
-        studio=spec.studio, quality=spec.quality, size=spec.size, exr=needs_aovs(spec.formats),
+        studio=spec.studio, quality=spec.quality, size=spec.size, exr="exr" in spec.formats,
+        aov_png="aov-png" in spec.formats,
         threads=0 if scheduler else max(1, cores // workers), recycle_after=recycle_after, renderer=renderer,
     )
     failed: list[dict[str, Any]] = []

@@ -3,12 +3,14 @@
 Layout of a dataset folder::
 
     job.json                  the frozen spec, its hash, software versions
-    train/ validation/ test/  <vase_id>_<orientation>.png (every job), metadata.jsonl (imagefolder)
+    train/ validation/ test/  <vase_id>_<orientation>.png (every job),
+                              metadata.parquet, metadata_vases.parquet (imagefolder),
+                              aov/<vase_id>_<orientation>_mask.png, _depth.png (aov-png)
     images.parquet            one row per image (parquet)
     vases.parquet             one row per vase (parquet)
     aov/                      <vase_id>_<orientation>.exr (exr)
-    shards/                   WebDataset tar shards (webdataset)
-    README.md                 the dataset card; histograms.png, contact_sheet.png
+    shards/                   WebDataset tar shards per split (webdataset)
+    README.md                 the dataset card with its YAML front matter; histograms.png, contact_sheet.png
     checksums.sha256          SHA-256 of every file above
     items/ ledger.jsonl failed.jsonl job.log    the farm's bookkeeping (not in the manifest)
 
@@ -49,7 +51,7 @@ def compact(root: Path, spec: JobSpec, items: list[Item], done: Container[int], 
         plots.measure_histograms(tables.vases, tmp / "histograms.png")
         plots.contact_sheet([root / r["file_name"] for r in shown], [r["image_id"] for r in shown],
                             tmp / "contact_sheet.png")
-        (tmp / "README.md").write_text(card(spec, job, counts), encoding="utf-8")
+        (tmp / "README.md").write_text(card(spec, job, counts, tables, root=root, out=tmp), encoding="utf-8")
         for path in sorted(tmp.rglob("*")):
             if path.is_file():
                 target = root / path.relative_to(tmp)

@@ -43,6 +43,7 @@ class RenderSettings:
     quality: str
     size: int
     exr: bool = False
+    aov_png: bool = False  # mask and depth PNGs beside each image
     threads: int = 0  # 0: all cores of the worker's machine
     recycle_after: int = 0  # rebuild the renderer after this many items (0: never)
     renderer: str = "vaserender.data.farm:studio_renderer"
@@ -91,13 +92,15 @@ class Worker:
         vase = Vase(index=item.index, vase_id=item.vase_id, genotype=item.genotypes(), seeds=item.seeds,
                     folder=item.split)
         start = time.perf_counter()
-        outcomes = list(render_to_files(render, [vase], base, exr=self.settings.exr, exr_folder=AOV_DIR))
+        outcomes = list(render_to_files(render, [vase], base, exr=self.settings.exr, exr_folder=AOV_DIR,
+                                        aov_png=self.settings.aov_png))
         seconds = time.perf_counter() - start
         for outcome in outcomes:
             if outcome.error is not None:
                 raise outcome.error
         files = {f.path: f.sha256 for outcome in outcomes for f in outcome.files}
-        expected = item_files(item, ("exr",) if self.settings.exr else ())
+        wanted = [name for name, on in (("exr", self.settings.exr), ("aov-png", self.settings.aov_png)) if on]
+        expected = item_files(item, wanted)
         if sorted(files) != sorted(expected):
             raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {sorted(expected)}")
         sidecar = {"index": item.index, "vase_id": item.vase_id, "files": files}

@@ -77,6 +77,8 @@ class JobSpec:
     """Everything that determines a dataset. Hashing it names the dataset's identity.
 
     ``formats``: names of output formats (:mod:`vaserender.data.formats`).
+    ``shard_size``: images per WebDataset shard, unless ``shard_bytes`` (a target size
+    of a shard in bytes) is set.
     ``splits``: ``(split name, fraction)`` pairs in :data:`SPLITS` order.
     ``studio_sha256``: the studio file and quality presets, hashed.
     """
@@ -89,6 +91,7 @@ class JobSpec:
     weights: str = "final"
     formats: tuple[str, ...] = DEFAULT_FORMATS
     shard_size: int = 1000
+    shard_bytes: int = 0
     splits: tuple[tuple[str, float], ...] = DEFAULT_SPLITS
     studio_sha256: str = ""
 

@@ -12,7 +12,7 @@ from dataclasses import fields
 from typing import Any, Mapping
 
 from vaserender.errors import JobError
-from vaserender.data.formats import FORMATS, REQUIRED_FORMATS
+from vaserender.data.formats import FORMATS, REQUIRED_FORMATS, parse_shard_size
 from vaserender.data.job import DEFAULT_FORMATS, DEFAULT_SPLITS, SOURCE_KINDS, SPLITS, JobSpec, Source
 
 #: Boolean keys of older job files, each switching one format on or off.
@@ -55,14 +55,15 @@ def parse_spec(data: Mapping[str, Any], *, where: str = "job") -> JobSpec:
     sources = tuple(_parse_source(s, f"{where}: sources[{i}]") for i, s in enumerate(raw_sources))
     seed = _int(data.get("seed", 0), f"{where}: 'seed'", low=0)
     size = _int(data.get("size", 512), f"{where}: 'size'", low=16, high=4096)
-    shard = _int(data.get("shard_size", 1000), f"{where}: 'shard_size'", low=1)
+    shard, shard_bytes = parse_shard_size(data.get("shard_size", 1000), where)
     for key in ("studio", "quality", "weights"):
         if key in data and (not isinstance(data[key], str) or not data[key]):
             raise JobError(f"{where}: {key!r} must be a non-empty string")
     return JobSpec(
         sources=sources, seed=seed, studio=data.get("studio", "catalogue"),
         quality=data.get("quality", "standard"), size=size, weights=data.get("weights", "final"),
-        formats=parse_formats(data, where), shard_size=shard, splits=parse_splits(data, where),
+        formats=parse_formats(data, where), shard_size=shard, shard_bytes=shard_bytes,
+        splits=parse_splits(data, where),
     )
 
 

@@ -1,4 +1,8 @@
-"""Image writers: 8-bit sRGB PNG with metadata text chunks, and linear EXR with AOVs.
+"""Image writers: 8-bit sRGB PNG with metadata text chunks, linear EXR with AOVs, and AOV PNGs.
+
+The AOV PNGs carry the object mask (8-bit, coverage times 255) and the depth (16-bit,
+model units times :data:`DEPTH_PNG_LEVELS_PER_UNIT`, 0 off the vase) for tools that read
+only ordinary images; the EXR keeps them at full precision.
 
 Both write atomically through :func:`vaserender.io.atomic_path`: a failure never
 leaves a partial image behind. They take a :class:`vaserender.render.mitsuba.RenderedImage`
@@ -18,6 +22,10 @@ from vaserender.io import atomic_path, to_jsonable
 
 #: PNG zlib level: 4 is within 3 % of 9 in size for these images and several times faster.
 PNG_COMPRESS_LEVEL = 4
+#: Depth PNG levels per model unit: a 16-bit PNG holds distances up to 256 units, in 1/256 steps.
+DEPTH_PNG_LEVELS_PER_UNIT = 256
+#: Subfolder of an image's folder that holds its mask and depth PNGs.
+AOV_PNG_FOLDER = "aov"
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
@@ -125,4 +133,48 @@ def read_exr(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, 
     return channels, (json.loads(meta) if isinstance(meta, str) else {})
 
 
-__all__ = ["PNG_COMPRESS_LEVEL", "png_text", "read_exr", "read_png_metadata", "write_exr", "write_png"]
+def aov_png_names(stem: str) -> tuple[str, str]:
+    """File names of an image's mask and depth PNGs."""
+    return f"{stem}_mask.png", f"{stem}_depth.png"
+
+
+def write_aov_pngs(mask_path: str | os.PathLike, depth_path: str | os.PathLike, image: Any) -> None:
+    """Write ``image.aovs``' mask as an 8-bit PNG and its depth as a 16-bit PNG.
+
+    Mask: ``round(255 * coverage)``. Depth: ``round(depth * DEPTH_PNG_LEVELS_PER_UNIT)``
+    where the vase covers the pixel, else 0; a distance beyond the 16-bit range is an
+    error. Both carry the image's metadata and the depth its scale (``depth_scale``,
+    model units per level) in text chunks.
+    """
+    from PIL import Image
+    from PIL.PngImagePlugin import PngInfo
+
+    aovs = getattr(image, "aovs", {}) or {}
+    if "mask" not in aovs or "depth" not in aovs:
+        raise ValueError("the image has no mask and depth AOVs; render it with aovs=True")
+    mask = np.asarray(aovs["mask"], dtype=np.float64)
+    levels = np.where(mask > 0, np.round(np.asarray(aovs["depth"], dtype=np.float64) * DEPTH_PNG_LEVELS_PER_UNIT), 0)
+    if levels.max() > np.iinfo(np.uint16).max:
+        raise ValueError(f"depth {levels.max() / DEPTH_PNG_LEVELS_PER_UNIT:.1f} exceeds the depth PNG's range "
+                         f"({np.iinfo(np.uint16).max / DEPTH_PNG_LEVELS_PER_UNIT:.1f} model units)")
+    for path, pixels, extra in (
+        (mask_path, np.round(np.clip(mask, 0.0, 1.0) * 255.0).astype(np.uint8), {}),
+        (depth_path, levels.astype(np.uint16), {"depth_scale": repr(1.0 / DEPTH_PNG_LEVELS_PER_UNIT)}),
+    ):
+        info = PngInfo()
+        for key, value in {**png_text(image.metadata), **extra}.items():
+            info.add_text(key, value)
+        with atomic_path(Path(path)) as tmp:
+            Image.fromarray(pixels).save(tmp, format="PNG", pnginfo=info, compress_level=PNG_COMPRESS_LEVEL)
+
+
+def read_depth_png(path: str | os.PathLike) -> np.ndarray:
+    """``(h, w)`` depth in model units from a depth PNG (0 off the vase)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return np.asarray(im, dtype=np.float64) / DEPTH_PNG_LEVELS_PER_UNIT
+
+
+__all__ = ["AOV_PNG_FOLDER", "DEPTH_PNG_LEVELS_PER_UNIT", "PNG_COMPRESS_LEVEL", "aov_png_names", "png_text", "read_depth_png", "read_exr",
+           "read_png_metadata", "write_aov_pngs", "write_exr", "write_png"]

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Iterable, Iterator, Protocol, Sequence
 
 from vaserender.core.genotype import Genotypes
-from vaserender.render.images import write_exr, write_png
+from vaserender.render.images import AOV_PNG_FOLDER, aov_png_names, write_aov_pngs, write_exr, write_png
 from vaserender.render.mitsuba import RenderedImage, Renderer
 from vaserender.render.output import ORIENTATIONS, check_orientation, check_vase_id, image_name, item_seeds
 
@@ -77,9 +77,9 @@ class WrittenFile:
 class ImageOutcome:
     """One image of one vase, once its files are on disk or once it failed.
 
-    ``files``: the PNG, then the EXR when asked (empty on failure). ``error``: what
-    went wrong, else None. ``image``: the rendered image (None when rendering failed);
-    drop it once used, it holds the pixels.
+    ``files``: the PNG, then the EXR and the mask and depth PNGs when asked (empty on
+    failure). ``error``: what went wrong, else None. ``image``: the rendered image (None
+    when rendering failed); drop it once used, it holds the pixels.
     """
 
     vase: Vase
@@ -109,10 +109,11 @@ def renderer_function(renderer: Renderer) -> RenderFunction:
 
 
 def write_image(root: Path, image: RenderedImage, stem: str, *, folder: str = "",
-                exr_folder: str | None = None) -> tuple[WrittenFile, ...]:
+                exr_folder: str | None = None, aov_png: bool = False) -> tuple[WrittenFile, ...]:
     """Write ``image`` as ``folder/stem.png`` (and ``exr_folder/stem.exr`` when ``exr_folder`` is given).
 
-    Both are written atomically; returns them with their SHA-256.
+    With ``aov_png``, its mask and depth PNGs go to ``folder/aov/`` (:func:`~vaserender.render.images.aov_png_names`).
+    All are written atomically; returns them with their SHA-256.
     """
     def place(sub: str, name: str) -> tuple[str, Path]:
         rel = f"{sub}/{name}" if sub else name
@@ -126,19 +127,26 @@ def write_image(root: Path, image: RenderedImage, stem: str, *, folder: str = ""
         rel, path = place(exr_folder, f"{stem}.exr")
         write_exr(path, image)
         out.append(WrittenFile(path=rel, sha256=sha256_file(path)))
+    if aov_png:
+        sub = f"{folder}/{AOV_PNG_FOLDER}" if folder else AOV_PNG_FOLDER
+        (mask_rel, mask_path), (depth_rel, depth_path) = (place(sub, name) for name in aov_png_names(stem))
+        write_aov_pngs(mask_path, depth_path, image)
+        out += [WrittenFile(path=r, sha256=sha256_file(p)) for r, p in ((mask_rel, mask_path), (depth_rel, depth_path))]
     return tuple(out)
 
 
 def render_to_files(
     render: RenderFunction, vases: Iterable[Vase], root: str | os.PathLike, *,
     orientations: Sequence[str] = ORIENTATIONS, exr: bool = False, exr_folder: str | None = None,
+    aov_png: bool = False,
 ) -> Iterator[ImageOutcome]:
     """Render ``orientations`` of each vase and write them under ``root``; yields one outcome per image.
 
     Image ``(vase, orientation)`` is rendered with the vase's seed for that orientation
     and named ``<vase_id>_<orientation>``. Its PNG goes to
     ``root/vase.folder``; with ``exr``, its EXR (with AOVs) to ``root/exr_folder``
-    (default: beside the PNG). Files are written on one background thread while the
+    (default: beside the PNG); with ``aov_png``, its mask and depth PNGs to
+    ``root/vase.folder/aov``. Files are written on one background thread while the
     next image renders; outcomes come in render order, each once its files are on disk.
     An image that fails to render or to write is yielded with its ``error`` and the
     next one goes on. Closing the iterator early waits for the writes in flight.
@@ -162,14 +170,15 @@ def render_to_files(
                 outcome = ImageOutcome(vase=vase, orientation=orientation, seed=seed)
                 try:
                     stem = image_name(vase.vase_id, orientation)
-                    image = render(vase, orientation=orientation, seed=seed, aovs=exr)
+                    image = render(vase, orientation=orientation, seed=seed, aovs=exr or aov_png)
                 except Exception as err:  # noqa: BLE001 - one bad vase must not stop the job
                     yield from finished(block=True)
                     yield dataclasses.replace(outcome, error=err)
                     continue
                 image = dataclasses.replace(image, metadata={**image.metadata, "vase_id": vase.vase_id})
                 exr_dir = (vase.folder if exr_folder is None else exr_folder) if exr else None
-                future = writer.submit(write_image, root, image, stem, folder=vase.folder, exr_folder=exr_dir)
+                future = writer.submit(write_image, root, image, stem, folder=vase.folder, exr_folder=exr_dir,
+                                       aov_png=aov_png)
                 pending.append((dataclasses.replace(outcome, image=image), future))
                 if len(pending) > MAX_PENDING:
                     pending[0][1].exception()  # wait for the oldest write

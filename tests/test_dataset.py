@@ -26,6 +26,15 @@ DOUBLE = "farm_doubles:silhouette_renderer"
 SPEC = JobSpec(sources=(Source(kind="random", count=1),))
 
 
+def shard_members(root) -> list[str]:
+    """Names of every member of every shard, in shard and member order."""
+    out = []
+    for shard in sorted((root / "shards").glob("*.tar")):
+        with tarfile.open(shard) as tar:
+            out += tar.getnames()
+    return out
+
+
 def rows_of(g: Genotypes):
     items = make_items(SPEC, g.ids(), ["file"] * len(g), g)
     return items, dataset_rows(SPEC, items, {it.index for it in items}, {})
@@ -85,14 +94,14 @@ def test_each_vase_is_measured_once_and_its_inverted_row_is_the_other_view():
 
 def test_registry_names_its_formats_and_the_defaults():
     assert set(DEFAULT_FORMATS) <= set(FORMATS) and set(REQUIRED_FORMATS) <= set(DEFAULT_FORMATS)
-    assert set(FORMATS) == {"imagefolder", "parquet", "webdataset", "exr"}
+    assert set(FORMATS) == {"imagefolder", "parquet", "webdataset", "exr", "aov-png"}
     for name, f in FORMATS.items():
         assert f.name == name and f.writes and f"``{name}``" in formats_module.__doc__
 
 
-def build_with(tmp_path, name, formats):
-    values = {"seed": 2, "quality": "draft", "size": 32, "sources": [{"kind": "random", "count": 3}],
-              "formats": formats}
+def build_with(tmp_path, name, formats, *, count=3, **extra):
+    values = {"seed": 2, "quality": "draft", "size": 32, "sources": [{"kind": "random", "count": count}],
+              "formats": formats, **extra}
     root = tmp_path / name
     build(load_spec(None, values, base=tmp_path), root, base=tmp_path, renderer=DOUBLE, progress=False)
     return root
@@ -102,19 +111,18 @@ def test_each_format_writes_what_it_says_and_verify_follows_the_formats(tmp_path
     every = build_with(tmp_path, "every", ["imagefolder", "parquet", "webdataset", "exr"])
     images = pq.read_table(every / "images.parquet").to_pylist()
     assert len(images) == 6 and len(pq.read_table(every / "vases.parquet")) == 3
-    listed = sorted(json.loads(l)["file_name"] for s in ("train", "validation", "test")
-                    if (every / s / "metadata.jsonl").is_file()
-                    for l in (every / s / "metadata.jsonl").read_text().splitlines())
+    listed = sorted(n for s in ("train", "validation", "test") if (every / s / "metadata.parquet").is_file()
+                    for n in pq.read_table(every / s / "metadata.parquet").column("file_name").to_pylist())
     assert listed == sorted(r["file_name"].split("/", 1)[1] for r in images)
-    with tarfile.open(every / "shards" / "shard-000000.tar") as tar:
-        assert sorted(tar.getnames()) == sorted(f"{r['image_id']}.{s}" for r in images for s in ("png", "json"))
+    assert sorted(shard_members(every)) == sorted(f"{r['split']}_{r['image_id']}.{s}" for r in images
+                                                  for s in ("png", "json"))
     assert sorted(p.relative_to(every).as_posix() for p in (every / "aov").glob("*.exr")) == sorted(
         r["aov_file"] for r in images)
     assert verify(every) == []
     assert "webdataset" in (every / "README.md").read_text()
 
     tables_only = build_with(tmp_path, "tables", ["parquet"])
-    assert not list(tables_only.rglob("metadata.jsonl")) and not (tables_only / "shards").exists()
+    assert not list(tables_only.rglob("metadata*.parquet")) and not (tables_only / "shards").exists()
     assert not (tables_only / "aov").exists()
     assert "aov_file" not in pq.read_table(tables_only / "images.parquet").column_names
     assert verify(tables_only) == []
@@ -124,18 +132,19 @@ def test_verify_reports_what_a_format_lacks(tmp_path):
     root = build_with(tmp_path, "ds", ["imagefolder", "parquet", "webdataset", "exr"])
     aov = sorted((root / "aov").glob("*.exr"))[0]
     aov.unlink()
-    shard = root / "shards" / "shard-000000.tar"
+    shard = sorted((root / "shards").glob("*.tar"))[0]
     with tarfile.open(shard) as tar:
         kept = [(m, tar.extractfile(m).read()) for m in tar.getmembers()[2:]]
     with tarfile.open(shard, "w", format=tarfile.USTAR_FORMAT) as tar:
         for member, data in kept:
             tar.addfile(member, io.BytesIO(data))
-    meta = next(root.rglob("metadata.jsonl"))
-    meta.write_text("")
+    meta = next(root.rglob("metadata.parquet"))
+    pq.write_table(pq.read_table(meta).slice(0, 0), meta)
     problems = verify(root)
     assert f"aov/{aov.name}: in images.parquet but missing" in problems
-    assert any(p.startswith("shards/: 2 image files missing") for p in problems)
-    assert any(p.startswith(f"{meta.parent.name}/metadata.jsonl lists 0 images") for p in problems)
+    split = shard.name.split("-")[0]
+    assert any(p.startswith(f"shards/{split}-*.tar: 2 files missing") for p in problems)
+    assert any(p.startswith(f"{meta.parent.name}/metadata.parquet lists 0 rows") for p in problems)
 
 
 def test_cli_formats_flag_and_the_old_boolean_flags(tmp_path):
@@ -144,5 +153,5 @@ def test_cli_formats_flag_and_the_old_boolean_flags(tmp_path):
                                        "--formats", "parquet", "--webdataset", "--quiet", "-o", str(out)])
     assert result.exit_code == 0, result.output
     assert json.loads((out / "job.json").read_text())["spec"]["formats"] == ["parquet", "webdataset"]
-    assert (out / "shards" / "shard-000000.tar").is_file() and not list(out.rglob("metadata.jsonl"))
+    assert (out / "shards" / "train-000000.tar").is_file() and not list(out.rglob("metadata*.parquet"))
     assert verify(out) == []

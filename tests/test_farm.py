@@ -47,18 +47,21 @@ def test_tiny_real_dataset_loads_with_datasets(tmp_path):
     assert sum(len(ds[k]) for k in ds) == 12
     row = ds["train"][0]
     assert row["image"].size == (32, 32)
-    assert row["orientation"] in ("upright", "inverted") and set(row["measures"]) >= {"birkhoff_original", "balance"}
+    names = ds["train"].features["orientation"].names
+    assert names == ["upright", "inverted"] and set(row["measures"]) >= {"birkhoff_original", "balance"}
     assert isinstance(row["is_preferred_orientation"], bool)
     for split in ds:
         by_vase = {}
         for r in ds[split]:
-            by_vase.setdefault(r["vase_id"], set()).add(r["orientation"])
+            by_vase.setdefault(r["vase_id"], set()).add(names[r["orientation"]])
         assert all(v == {"upright", "inverted"} for v in by_vase.values())
     import tarfile
 
-    with tarfile.open(root / "shards" / "shard-000000.tar") as tar:
-        names = tar.getnames()
-    assert len(names) == 24 and all(n.count(".") == 1 for n in names)
+    members = []
+    for shard in sorted((root / "shards").glob("*.tar")):
+        with tarfile.open(shard) as tar:
+            members += tar.getnames()
+    assert len(members) == 24 and all(n.count(".") == 1 for n in members)
     # Real renders: the vase darkens the white backdrop somewhere in every image.
     from PIL import Image
 

@@ -186,8 +186,8 @@ def _parquet_loading(out: Path) -> str:
 SHARDS = "shards"
 #: Size units of ``--shard-size`` / ``shard_size``, in bytes.
 SIZE_UNITS = {"KB": 10**3, "MB": 10**6, "GB": 10**9, "KIB": 2**10, "MIB": 2**20, "GIB": 2**30}
-#: Bytes a tar member adds to its data: its header, and padding to 512 bytes on average.
-TAR_OVERHEAD = 512 + 256
+#: Tar block size: each member is a header block and its data padded to whole blocks.
+TAR_BLOCK = 512
 
 
 def parse_shard_size(value: Any, where: str) -> tuple[int, int]:
@@ -237,7 +237,8 @@ def _sample_files(root: Path, row: dict, typed: dict) -> list[tuple[str, bytes]]
 
 def _write_shards(out: Path, root: Path, spec: JobSpec, tables: Tables) -> None:
     """Each split's images in :func:`shard_order`, cut into shards of ``spec.shard_size`` images
-    or, when ``spec.shard_bytes`` is set, of at most that many bytes (at least one sample each)."""
+    or, when ``spec.shard_bytes`` is set, of members (headers and padded data) of at most
+    that many bytes; a shard holds at least one sample."""
     (out / SHARDS).mkdir()
     images, _ = table_columns(spec, tables)
     for split in SPLITS:
@@ -247,7 +248,7 @@ def _write_shards(out: Path, root: Path, spec: JobSpec, tables: Tables) -> None:
         size = 0
         for i in shard_order(spec, split, len(rows)):
             sample = _sample_files(root, rows[i], typed[i])
-            nbytes = sum(len(data) + TAR_OVERHEAD for _, data in sample)
+            nbytes = sum(TAR_BLOCK * (1 + -(-len(data) // TAR_BLOCK)) for _, data in sample)
             if not shards or (size + nbytes > spec.shard_bytes if spec.shard_bytes
                               else len(shards[-1]) >= spec.shard_size):
                 shards.append([])

@@ -13,17 +13,21 @@ import reference_measures as ref
 from conftest import make
 from vaserender.cli import main
 from vaserender.core.genotype import Genotypes, sample
-from vaserender.core.measures import ORIENTATION_MEASURES, STYLE_MEASURES, measures
-from vaserender.core.profile import profiles
+from vaserender.core.measures import (MEASURE_NAMES, MEASURE_VERSION, ORIENTATION_MEASURES, STYLE_MEASURES, measures,
+                                      profile_measures)
+from vaserender.core.profile import Profiles, profiles
+from vaserender.core.scores import PRESETS
+from vaserender.errors import JobError
 from vaserender.data import formats as formats_module
 from vaserender.data.build import build, load_spec
-from vaserender.data.formats import FORMATS, REQUIRED_FORMATS
+from vaserender.data.formats import FORMATS, REQUIRED_FORMATS, parse_shard_size, shard_order
 from vaserender.data.job import DEFAULT_FORMATS, JobSpec, Source, make_items
 from vaserender.data.tables import dataset_rows
 from vaserender.data.verify import verify
 
 DOUBLE = "farm_doubles:silhouette_renderer"
 SPEC = JobSpec(sources=(Source(kind="random", count=1),))
+FINAL = PRESETS["final"]
 
 
 def shard_members(root) -> list[str]:
@@ -155,3 +159,141 @@ def test_cli_formats_flag_and_the_old_boolean_flags(tmp_path):
     assert json.loads((out / "job.json").read_text())["spec"]["formats"] == ["parquet", "webdataset"]
     assert (out / "shards" / "train-000000.tar").is_file() and not list(out.rglob("metadata*.parquet"))
     assert verify(out) == []
+
+
+# ----------------------------------------------------------------- typed tables
+
+
+def test_tables_are_typed_and_describe_their_columns(tmp_path):
+    import pyarrow as pa
+
+    root = build_with(tmp_path, "ds", ["imagefolder", "parquet"])
+    table = pq.read_table(root / "images.parquet")
+    schema = table.schema
+    for name in ("orientation", "preferred_orientation"):
+        assert pa.types.is_dictionary(schema.field(name).type)
+        assert table.column(name).combine_chunks().dictionary.to_pylist() == ["upright", "inverted"]
+    assert schema.field("measures").type == pa.struct([pa.field(n, pa.float32()) for n in (*MEASURE_NAMES, "n_points")])
+    assert schema.field("weights").type == pa.struct([pa.field(n, pa.float64()) for n in MEASURE_NAMES])
+    assert pa.types.is_struct(schema.field("software").type) and schema.field("radius").type == pa.list_(pa.float64(), 50)
+    assert all(f.metadata and f.metadata[b"description"] for f in schema)
+    rows = table.to_pylist()
+    assert {r["orientation"] for r in rows} == {"upright", "inverted"}  # every reader sees the names
+    assert all(r["measure_version"] == MEASURE_VERSION for r in rows)
+    assert rows[0]["weights"] == {n: FINAL.get(n) for n in MEASURE_NAMES} and "numpy" in rows[0]["software"]
+    # The ImageFolder metadata holds the same rows with int labels and the Hugging Face features.
+    meta = pq.read_table(root / "train" / "metadata.parquet")
+    assert meta.schema.field("orientation").type == pa.int64()
+    features = json.loads(meta.schema.metadata[b"huggingface"])["info"]["features"]
+    assert features["orientation"] == {"names": ["upright", "inverted"], "_type": "ClassLabel"}
+    by_id = {r["image_id"]: r for r in rows}
+    for r in meta.to_pylist():
+        assert ["upright", "inverted"][r["orientation"]] == by_id[r["image_id"]]["orientation"]
+        assert r["measures"] == by_id[r["image_id"]]["measures"]
+
+
+def test_profile_columns_reproduce_the_measures_through_the_core(tmp_path):
+    root = build_with(tmp_path, "ds", ["parquet"], count=12)
+    rows = pq.read_table(root / "images.parquet").to_pylist()
+    for up, down in zip(rows[::2], rows[1::2]):
+        assert (up["orientation"], down["orientation"]) == ("upright", "inverted")
+        shape = profiles(Genotypes(x=np.array([up["x"]]), breaks=np.array([up["breaks"]])))
+        p = Profiles(radius=np.array([up["radius"]]), height=np.array([up["height"]]), corner=np.array([up["corner"]]),
+                     edge_degree=shape.edge_degree, subdivisions=1)
+        got = profile_measures(p)
+        for name, value in up["measures"].items():
+            assert got[name][0] == pytest.approx(value, rel=1e-6, abs=1e-6), name
+        # The inverted image shows the flipped profile, in model units (height 5).
+        assert down["radius"] == up["radius"][::-1]
+        assert np.allclose(down["height"], 5.0 - np.array(up["height"][::-1]))
+        assert down["corner"] == up["corner"][::-1]
+
+
+def test_card_front_matter_parses_and_matches_the_tables(tmp_path):
+    import yaml
+
+    root = build_with(tmp_path, "ds", ["imagefolder", "parquet", "exr"], count=10)
+    text = (root / "README.md").read_text()
+    assert text.startswith("---\n")
+    meta = yaml.safe_load(text.split("---\n")[1])
+    assert meta["license"] and "Reed" in text and "Improving Aesthetic Measures for Evolutionary Vase Design" in text
+    images = pq.read_table(root / "images.parquet").to_pylist()
+    vases = pq.read_table(root / "vases.parquet").to_pylist()
+    splits = [s for s in ("train", "validation", "test") if any(v["split"] == s for v in vases)]
+    configs = {c["config_name"]: c for c in meta["configs"]}
+    assert [d["split"] for d in configs["default"]["data_files"]] == splits
+    assert configs["vases"]["metadata_filenames"] == ["metadata_vases.parquet"]
+    info = {i["config_name"]: i for i in meta["dataset_info"]}
+    for name, rows in (("default", images), ("vases", vases)):
+        assert {s["name"]: s["num_examples"] for s in info[name]["splits"]} == {
+            s: sum(r["split"] == s for r in rows) for s in splits}
+    columns = pq.read_table(root / splits[0] / "metadata.parquet").column_names
+    assert [f["name"] for f in info["default"]["features"]] == ["image" if c == "file_name" else c for c in columns]
+    features = {f["name"]: f for f in info["default"]["features"]}
+    assert features["orientation"]["dtype"] == {"class_label": {"names": {"0": "upright", "1": "inverted"}}}
+    assert {f["name"]: f["dtype"] for f in features["measures"]["struct"]} == {
+        n: "float32" for n in (*MEASURE_NAMES, "n_points")}
+    assert features["radius"] == {"name": "radius", "list": "float64", "length": 50}
+    vase_features = [f["name"] for f in info["vases"]["features"]]
+    assert vase_features[-2:] == ["upright", "inverted"] and "preferred_orientation" in vase_features
+
+
+# ----------------------------------------------------------------- webdataset
+
+
+def test_shard_size_in_images_or_bytes():
+    assert parse_shard_size(500, "job") == (500, 0) and parse_shard_size("500", "job") == (500, 0)
+    assert parse_shard_size("64MB", "job") == (1000, 64_000_000)
+    assert parse_shard_size("2 MiB", "job") == (1000, 2 * 2**20)
+    for bad in (0, "0", "64XB", "MB", 1.5, True, "-3"):
+        with pytest.raises(JobError, match="shard_size"):
+            parse_shard_size(bad, "job")
+
+
+def test_shards_per_split_cut_by_count_or_size_in_a_seeded_order(tmp_path):
+    by_count = build_with(tmp_path, "count", ["parquet", "webdataset"], count=10, shard_size=3)
+    rows = pq.read_table(by_count / "images.parquet").to_pylist()
+    spec = load_spec(None, {"seed": 2, "sources": [{"kind": "random", "count": 10}]}, base=tmp_path)
+    for split in ("train", "validation", "test"):
+        mine = [r for r in rows if r["split"] == split]
+        shards = sorted((by_count / "shards").glob(f"{split}-*.tar"))
+        assert [s.name for s in shards] == [f"{split}-{i:06d}.tar" for i in range(-(-len(mine) // 3))]
+        keys = []
+        for shard in shards:
+            with tarfile.open(shard) as tar:
+                names = tar.getnames()
+            assert len(names) <= 6 and all("." not in n.rsplit(".", 1)[0] for n in names)
+            keys += [n[: -len(".png")] for n in names if n.endswith(".png")]
+        # The split's images in the seeded order, the same for every build of the job.
+        assert keys == [f"{split}_{mine[i]['image_id']}" for i in shard_order(spec, split, len(mine))]
+    train = [r for r in rows if r["split"] == "train"]
+    assert list(shard_order(spec, "train", len(train))) != list(range(len(train)))
+
+    by_size = build_with(tmp_path, "size", ["parquet", "webdataset"], count=10, shard_size="12KB")
+    for shard in sorted((by_size / "shards").glob("*.tar")):
+        with tarfile.open(shard) as tar:
+            members = tar.getmembers()
+        used = sum(512 * (1 + -(-m.size // 512)) for m in members)
+        assert used <= 12_000 or len(members) == 2
+    assert len(list((by_size / "shards").glob("train-*.tar"))) > 1
+    assert json.loads((by_size / "job.json").read_text())["spec"]["shard_bytes"] == 12_000
+
+
+def test_webdataset_iterates_each_split_with_the_tables_records(tmp_path):
+    import webdataset as wds
+
+    root = build_with(tmp_path, "ds", ["parquet", "webdataset"], count=10, shard_size=4)
+    rows = {r["image_id"]: r for r in pq.read_table(root / "images.parquet").to_pylist()}
+    for split in ("train", "validation", "test"):
+        count = len(list((root / "shards").glob(f"{split}-*.tar")))
+        if not count:
+            continue
+        pattern = str(root / "shards" / f"{split}-{{000000..{count - 1:06d}}}.tar")
+        seen = []
+        for sample in wds.WebDataset(pattern, shardshuffle=False).decode("pil"):
+            record = sample["json"]
+            assert sample["__key__"] == f"{split}_{record['image_id']}" and record["split"] == split
+            assert record == rows[record["image_id"]]  # the same typed record as images.parquet
+            assert sample["png"].size == (32, 32)
+            seen.append(record["image_id"])
+        assert sorted(seen) == sorted(i for i, r in rows.items() if r["split"] == split)

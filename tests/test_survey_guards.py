@@ -4,9 +4,11 @@ design guidance, and the measure-definition version."""
 import csv
 import json
 import os
+from pathlib import Path
 import shutil
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
@@ -327,21 +329,29 @@ def test_views_per_screen_one_keeps_a_vases_views_apart(kit, tmp_path):
 
 # --- the measure-definition version ------------------------------------------------
 
+def old_dataset(ds: Path, to: Path) -> Path:
+    """A copy of ``ds`` as a vaserender without measure versions wrote it (no column, no job key)."""
+    shutil.copytree(ds, to)
+    table = pq.read_table(to / "images.parquet")
+    pq.write_table(table.drop_columns(["measure_version"]), to / "images.parquet")
+    job = json.loads((to / "job.json").read_text())
+    job.pop("measure_version", None)
+    (to / "job.json").write_text(json.dumps(job))
+    return to
+
+
 def test_measure_versions_are_recorded_reported_and_never_combined(kit, tmp_path):
     tmp, record = kit
-    assert record["measure_version"] == 1  # a dataset that does not record its version predates it
-    shutil.copytree(tmp / "ds", tmp_path / "ds2")
-    job = json.loads((tmp_path / "ds2" / "job.json").read_text())
-    (tmp_path / "ds2" / "job.json").write_text(json.dumps(job | {"measure_version": MEASURE_VERSION}))
-    res = run("survey", "kit", tmp_path / "ds2", "-o", tmp_path / "k2", "--trials", 30, "--seed", 3, "--recovery", 0)
+    assert record["measure_version"] == MEASURE_VERSION  # the dataset records the version it was measured with
+    old = old_dataset(tmp / "ds", tmp_path / "old")
+    res = run("survey", "kit", tmp / "ds", "-o", tmp_path / "k2", "--trials", 30, "--seed", 3, "--recovery", 0)
     assert "measure version" not in res.output
-    res = run("survey", "kit", tmp / "ds", "-o", tmp_path / "k1", "--trials", 30, "--seed", 3, "--recovery", 0)
+    res = run("survey", "kit", old, "-o", tmp_path / "k1", "--trials", 30, "--seed", 3, "--recovery", 0)
     assert f"the dataset's measures are of measure version 1, this vaserender's are version {MEASURE_VERSION}" in res.output
-    k2 = json.loads((tmp_path / "k2" / "kit.json").read_text())
-    assert k2["measure_version"] == MEASURE_VERSION and k2["kit_id"] != record["kit_id"]
-    for name, doc in (("r1", record), ("r2", k2)):
+    k1 = json.loads((tmp_path / "k1" / "kit.json").read_text())
+    assert k1["measure_version"] == 1 and k1["kit_id"] != record["kit_id"]
+    for name, doc, kit_dir in (("r1", k1, tmp_path / "k1"), ("r2", record, tmp / "kit")):
         f = write_csv(tmp_path / f"{name}.csv", WEB_HEADER, answers(doc))
-        kit_dir = tmp / "kit" if name == "r1" else tmp_path / "k2"
         res = run("survey", "ingest", f, "--kit", kit_dir, "-o", tmp_path / name)
         assert ("measure version 1" in res.output) == (name == "r1")
     assert json.loads((tmp_path / "r2" / "results.json").read_text())["measure_version"] == MEASURE_VERSION

@@ -138,3 +138,32 @@ class Interrupted(Exception):
 
     Not a user error: the command line reports it and exits 130, like an interrupted shell command.
     """
+
+
+class PathEscapeError(UnsafeIdError):
+    """A file a command would write does not resolve inside its output folder."""
+
+
+class FolderBusy(VaserenderError):
+    """Another process holds the lock of an output folder; the message names it (pid, host, start)."""
+
+
+class FarmError(VaserenderError):
+    """The render farm cannot go on: its workers cannot start, all of them were lost, the
+    scheduler went away, or nothing progressed for too long. The message says how to resume."""
+
+
+class WorkerStartError(VaserenderError):
+    """A worker could not build its renderer; every item would fail the same way."""
+
+
+class Stopped(Interrupted):
+    """The build was stopped by a signal (SIGTERM, SIGHUP, SIGINT); running the same command resumes it.
+
+    Attributes:
+        signal: the signal's number; the command line exits with ``128 + signal``.
+    """
+
+    def __init__(self, message: str, *, signal: int = 2) -> None:
+        super().__init__(message)
+        self.signal = signal

@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
-from vaserender.errors import GenotypeError, InputError
+from vaserender.errors import GenotypeError, InputError, PathEscapeError, UnsafeIdError
 from vaserender.core.genotype import Genotypes, from_records
+from vaserender.render.output import check_vase_id
 from vaserender.resources import standardisation_file, standardisation_versions
 
 if TYPE_CHECKING:
@@ -42,10 +43,57 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         yield tmp_path
         if tmp_path.exists():
             os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
+            fsync_file(tmp_path)
         os.replace(tmp_path, path)
+        fsync_dir(path.parent)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def fsync_file(path: str | os.PathLike) -> None:
+    """Flush a file's bytes to the disk (so a rename that follows never exposes an empty file)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_dir(folder: str | os.PathLike) -> None:
+    """Flush a folder's entries (the names renamed or created in it) to the disk."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return  # a platform that cannot open folders (Windows) has nothing to flush
+    try:
+        os.fsync(fd)
+    except OSError as err:
+        if err.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
+            raise
+    finally:
+        os.close(fd)
+
+
+def fsync_tree(folder: str | os.PathLike) -> None:
+    """:func:`fsync_file` every file under ``folder`` and :func:`fsync_dir` every folder, ``folder`` included."""
+    for dirpath, _, filenames in os.walk(folder):
+        for name in filenames:
+            fsync_file(os.path.join(dirpath, name))
+        fsync_dir(dirpath)
+
+
+def inside(root: str | os.PathLike, relative: str | os.PathLike) -> Path:
+    """``root / relative``, once it is certain to resolve inside ``root`` (no ``..``, no absolute
+    path, no symlink leading out); raises :class:`~vaserender.errors.PathEscapeError` otherwise."""
+    root, rel = Path(root), str(relative)
+    if "\0" in rel or not rel or Path(rel).is_absolute():
+        raise PathEscapeError(f"{rel!r} does not name a file inside {root}")
+    target = root / rel
+    resolved, base = target.resolve(), root.resolve()
+    if resolved == base or not resolved.is_relative_to(base):
+        raise PathEscapeError(f"{rel!r} does not name a file inside {root}")
+    return target
 
 
 def _make_folder(folder: Path) -> None:
@@ -79,6 +127,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     try:
         yield tmp
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
+        fsync_tree(tmp)
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
@@ -88,6 +137,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
             shutil.rmtree(old)
         else:
             os.replace(tmp, path)
+        fsync_dir(path.parent)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -139,10 +189,13 @@ def write_records(path: str | os.PathLike, records: Iterable[Mapping[str, Any]])
 
 
 def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Read a JSONL or Parquet file of records; errors name the file and line."""
+    """Read a JSONL or Parquet file of records; errors name the file, line and field.
+
+    JSON numbers are bounded when parsed (see :func:`parse_json`); a UTF-8 byte-order
+    mark at the start is ignored, as in every text file vaserender reads.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", file=path)
+    _check_readable(path)
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 
@@ -152,14 +205,16 @@ def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
             raise InputError(f"not a readable Parquet file ({err})", file=path) from None
     records = []
     try:
-        with open(path, encoding="utf-8") as f:
+        with open(path, encoding="utf-8-sig") as f:
             for number, line in enumerate(f, start=1):
                 if not line.strip():
                     continue
                 try:
-                    rec = json.loads(line, parse_constant=_reject_constant)
-                except (json.JSONDecodeError, ValueError) as err:
+                    rec = parse_json(line)
+                except ValueError as err:
                     raise InputError(f"not valid JSON ({err})", file=path, line=number) from None
+                except InputError as err:
+                    raise err.at(file=path, line=number) from None
                 if not isinstance(rec, dict):
                     raise InputError("expected a JSON object", file=path, line=number)
                 rec["__line__"] = number
@@ -169,15 +224,91 @@ def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
     return records
 
 
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a number")
+def _check_readable(path: Path) -> None:
+    if path.is_dir():
+        raise InputError("is a directory, not a file", file=path)
+    if not path.is_file():
+        raise InputError("no such file", file=path)
 
 
-def read_genotypes(path: str | os.PathLike) -> tuple[list[str], Genotypes]:
+#: Largest magnitude of an integer read from JSON: every one fits an int64 column or a seed.
+MAX_JSON_INT = 2**63 - 1
+
+
+class _Unusable:
+    """Stands, while parsing, for a JSON number that cannot be used; reported with its field."""
+
+    def __init__(self, problem: str):
+        self.problem = problem
+
+
+def _int_hook(text: str) -> int | _Unusable:
+    short = text if len(text) <= 24 else text[:20] + "..."
+    if len(text.lstrip("-")) > 19 or abs(int(text)) > MAX_JSON_INT:
+        return _Unusable(f"= {short} is out of range (at most 2**63 - 1 in magnitude)")
+    return int(text)
+
+
+def _float_hook(text: str) -> float | _Unusable:
+    value = float(text)
+    if not math.isfinite(value):
+        short = text if len(text) <= 24 else text[:20] + "..."
+        return _Unusable(f"= {short} is out of range of a float")
+    return value
+
+
+def _constant_hook(name: str) -> _Unusable:
+    return _Unusable(f"= {name} is not a number")
+
+
+def _pairs_hook(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise InputError("appears twice in one object", field=key)
+        out[key] = value
+    return out
+
+
+def _first_unusable(value: Any, field: str) -> tuple[str, _Unusable] | None:
+    if isinstance(value, _Unusable):
+        return field, value
+    children = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, child in children:
+        name = f"{field}[{key}]" if isinstance(key, int) else (f"{field}.{key}" if field else str(key))
+        found = _first_unusable(child, name)
+        if found is not None:
+            return found
+    return None
+
+
+def parse_json(text: str) -> Any:
+    """Parse JSON text, refusing what no vaserender input needs.
+
+    NaN and Infinity, integers beyond :data:`MAX_JSON_INT`, floats beyond the float
+    range and a key repeated in one object raise :class:`InputError` naming the field
+    (``"x[2]"``, ``"weights.balance"``); malformed JSON raises ``ValueError``.
+    """
+    try:
+        value = json.loads(text, parse_int=_int_hook, parse_float=_float_hook, parse_constant=_constant_hook,
+                           object_pairs_hook=_pairs_hook)
+        found = _first_unusable(value, "")
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+    if found is not None:
+        field, bad = found
+        raise InputError(bad.problem, field=field or None)
+    return value
+
+
+def read_genotypes(path: str | os.PathLike, *, file_names: bool = False) -> tuple[list[str], Genotypes]:
     """Read a genotype file (JSONL or Parquet) into ids and a validated batch.
 
     Each record needs ``x`` (5 finite numbers) and ``breaks`` (3 integers); ``id`` is
     kept when given (a non-empty string, unique in the file), else the content id.
+    With ``file_names`` (the ids will name files), every id must also be a safe file
+    stem (:func:`~vaserender.render.output.check_vase_id`) and no two may differ only in
+    case, since they would share a file on a case-insensitive file system.
     """
     records = read_records(path)
     if not records:
@@ -189,6 +320,7 @@ def read_genotypes(path: str | os.PathLike) -> tuple[list[str], Genotypes]:
         raise err.at(file=path, line=None if err.index is None else lines[err.index]) from None
     ids = genotypes.ids()
     seen: dict[str, int] = {}
+    folded: dict[str, tuple[str, int]] = {}
     for i, rec in enumerate(records):
         if "id" in rec:
             gid = rec["id"]
@@ -198,22 +330,33 @@ def read_genotypes(path: str | os.PathLike) -> tuple[list[str], Genotypes]:
         if ids[i] in seen:
             raise InputError(f"{ids[i]!r} repeats line {seen[ids[i]]}", file=path, line=lines[i], field="id")
         seen[ids[i]] = lines[i]
+        if file_names:
+            try:
+                check_vase_id(ids[i])
+            except UnsafeIdError as err:
+                raise UnsafeIdError(err.problem, file=path, line=lines[i], field="id") from None
+            other = folded.setdefault(ids[i].casefold(), (ids[i], lines[i]))
+            if other[0] != ids[i]:
+                raise UnsafeIdError(f"{ids[i]!r} differs from {other[0]!r} (line {other[1]}) only in case; "
+                                    "they would share a file on a case-insensitive file system",
+                                    file=path, line=lines[i], field="id")
     return ids, genotypes
 
 
 def read_json(path: str | os.PathLike) -> Any:
-    """Parse a JSON file; errors name the file and the position."""
+    """Parse a JSON file (see :func:`parse_json`); errors name the file, the position or the field."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", file=path)
+    _check_readable(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise InputError("not a UTF-8 text file", file=path) from None
     try:
-        return json.loads(text, parse_constant=_reject_constant)
-    except ValueError as err:  # json.JSONDecodeError, or a NaN/Infinity constant
+        return parse_json(text)
+    except ValueError as err:
         raise InputError(f"not valid JSON ({err})", file=path) from None
+    except InputError as err:
+        raise err.at(file=path) from None
 
 
 def load_weights(spec: str) -> "Weights":
@@ -294,9 +437,12 @@ def staged_files(folder: str | os.PathLike) -> Iterator[Path]:
         raise _renamed(err, folder) from None
     try:
         yield stage
+        fsync_tree(stage)
         folder.mkdir(exist_ok=True)
         for item in sorted(stage.iterdir()):
             os.replace(item, folder / item.name)
+        fsync_dir(folder)
+        fsync_dir(folder.parent)
     finally:
         if stage.exists():
             shutil.rmtree(stage)

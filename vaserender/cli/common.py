@@ -4,7 +4,8 @@ Exit codes: 0 success; 1 a user error (bad input or configuration, a missing
 renderer, an unreadable or unwritable path), printed as one ``Error: ...`` line;
 2 a click usage error (unknown option, bad option value); 3 ``dataset build``
 finished with failed items; 70 a bug (``EX_SOFTWARE``): the traceback and how to
-report it; 130 an interrupted ``dataset build`` (run it again to resume).
+report it; 128 + the signal's number for a ``dataset build`` stopped by a signal: 130
+Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (run it again to resume).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Iterator
 import click
 
 from vaserender import __version__
-from vaserender.errors import Interrupted, VaserenderError
+from vaserender.errors import Interrupted, Stopped, VaserenderError
 
 #: Exit code of a bug, an exception that is not a user error (``EX_SOFTWARE`` of sysexits.h).
 BUG_EXIT = 70
@@ -42,7 +43,8 @@ def error_boundary(command: str) -> Iterator[None]:
         raise
     except Interrupted as err:
         click.echo(f"vaserender: {err}", err=True)
-        raise click.exceptions.Exit(INTERRUPTED_EXIT) from None
+        code = 128 + err.signal if isinstance(err, Stopped) else INTERRUPTED_EXIT
+        raise click.exceptions.Exit(code) from None
     except VaserenderError as err:
         raise UsageError(str(err)) from None
     except OSError as err:

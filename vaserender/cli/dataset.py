@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import click
@@ -34,7 +35,7 @@ def dataset() -> None:
 @click.option("--studio", help="Studio name or .toml file (default catalogue).")
 @click.option("--quality", help="draft, standard, fine or final (default standard).")
 @click.option("--size", type=int, help="Image side in pixels (default 512).")
-@click.option("--seed", type=click.IntRange(0), help="Job seed (default 0).")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), help="Job seed (default 0).")
 @click.option("--weights", "weights_spec", help="Weights for the scores in the tables (default final).")
 @click.option("--formats", "formats", help="Output formats, comma-separated (default imagefolder,parquet; a wrong name lists them all).")
 @click.option("--exr/--no-exr", default=None, help="Add (or drop) the exr format: linear EXR files with AOVs.")
@@ -43,14 +44,21 @@ def dataset() -> None:
 @click.option("--scheduler", help="Run on a Dask cluster, e.g. tcp://10.0.0.5:8786.")
 @click.option("--retries", type=click.IntRange(0, 20), default=2, show_default=True, help="Retries of a failing item.")
 @click.option("--recycle-after", type=click.IntRange(0), default=0, show_default=True, help="Rebuild a worker's renderer after this many items (0: never).")
+@click.option("--wait", is_flag=True, help="If another build holds the folder, wait for it instead of stopping.")
+@click.option("--worker-timeout", type=click.FloatRange(1), default=60, show_default=True, help="Seconds a Dask cluster may be without workers.")
+@click.option("--stall-timeout", type=click.FloatRange(0), default=3600, show_default=True, help="Give up when no item finishes for this many seconds (0: never).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control, genotypes, studio, quality, size,
-          seed, weights_spec, formats, exr, webdataset, workers, scheduler, retries, recycle_after, quiet) -> None:
+          seed, weights_spec, formats, exr, webdataset, workers, scheduler, retries, recycle_after, wait,
+          worker_timeout, stall_timeout, quiet) -> None:
     """Build a dataset from CONFIG.toml and/or flags; run it again to resume.
 
-    Items are vases, each rendered upright and inverted. A folder that holds a
-    different job is refused; an interrupted build resumes where it stopped.
-    Exit code 3 means the dataset was built but some items failed (failed.jsonl).
+    Items are vases, each rendered upright and inverted. Everything is checked
+    before anything is written. A folder that holds a different job is refused, and
+    one that another build is writing too (unless --wait); an interrupted build
+    (Ctrl-C, SIGTERM, SIGHUP, a kill) resumes where it stopped. Exit codes: 3 the
+    dataset was built but some items failed (failed.jsonl); 130/143/129 stopped by
+    SIGINT/SIGTERM/SIGHUP.
     """
     from vaserender.data.build import build as run_build, load_spec
 
@@ -71,7 +79,8 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
         raise UsageError("give a CONFIG.toml or at least one source (--random, --evolved, --birkhoff, --map-elites, --control, --genotypes)")
     spec = load_spec(config, overrides, base=Path.cwd())
     report = run_build(spec, output, base=Path.cwd(), workers=workers, scheduler=scheduler, retries=retries,
-                       recycle_after=recycle_after, progress=not quiet)
+                       recycle_after=recycle_after, progress=not quiet, wait=math.inf if wait else None,
+                       worker_timeout=worker_timeout, stall_seconds=stall_timeout)
     rate = 2 * report.rendered / report.wall_seconds if report.wall_seconds else 0.0
     click.echo(f"dataset {spec.hash} in {output}: {report.counts['vases']} vases, {report.counts['images']} images "
                f"({report.rendered} rendered, {report.reused} already done, {len(report.failed)} failed; "

@@ -24,6 +24,8 @@ BREAK_SPAN = 15
 BREAK_HIGH = BREAK_LOW + BREAK_SPAN
 #: Probability that a random genotype has a given break.
 BREAK_PROBABILITY = 0.2
+#: Largest gene magnitude a genotype file may hold (random genes are N(0, 1); larger ones overflow the measures).
+MAX_GENE = 1e6
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -180,10 +182,19 @@ def _parse_genes(rec: Mapping[str, Any], index: int) -> list[float]:
     for j, v in enumerate(x):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise GenotypeError(f"must be a number, got {v!r}", index=index, field=f"x[{j}]")
-        if not math.isfinite(v):
+        if isinstance(v, float) and not math.isfinite(v):
             raise GenotypeError(f"must be finite, got {v!r}", index=index, field=f"x[{j}]")
+        if abs(v) > MAX_GENE:
+            raise GenotypeError(f"= {_short(v)} is out of range (at most {MAX_GENE:g} in magnitude)",
+                                index=index, field=f"x[{j}]")
         out.append(float(v))
     return out
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, cut to 24 characters (an integer of 10,000 digits is not shown whole)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**24 else f"{str(value)[:20]}..."
+    return text if len(text) <= 24 else text[:20] + "..."
 
 
 def _parse_breaks(rec: Mapping[str, Any], index: int) -> list[int]:
@@ -194,8 +205,8 @@ def _parse_breaks(rec: Mapping[str, Any], index: int) -> list[int]:
         raise GenotypeError(f"must be a list of {N_BREAKS} integers, got {breaks!r}", index=index, field="breaks")
     out = []
     for j, v in enumerate(breaks):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
-            raise GenotypeError(f"must be an integer, got {v!r}", index=index, field=f"breaks[{j}]")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (isinstance(v, float) and not v.is_integer()):
+            raise GenotypeError(f"must be an integer, got {_short(v)}", index=index, field=f"breaks[{j}]")
         v = int(v)
         if v != 0 and not BREAK_LOW[j] <= v <= BREAK_HIGH[j]:
             raise GenotypeError(

@@ -19,6 +19,8 @@ from vaserender.core.measures import MEASURE_NAMES, ORIENTATION_MEASURES, STYLE_
 #: Score of a vase whose widest radius exceeds :data:`MAX_RADIUS` (SPEC §6).
 RADIUS_PENALTY = -40.0
 MAX_RADIUS = 2.0
+#: Largest weight magnitude a weights table may hold (larger ones make scores overflow).
+MAX_WEIGHT = 1e6
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,8 +39,11 @@ class Weights:
                 )
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
                 raise WeightsError(f"weight {key!r} in {self.name!r} must be a number, got {value!r}")
-            if not math.isfinite(float(value)):
+            if not (isinstance(value, int) or math.isfinite(float(value))):
                 raise WeightsError(f"weight {key!r} in {self.name!r} must be finite, got {value!r}")
+            if abs(value) > MAX_WEIGHT:
+                raise WeightsError(f"weight {key!r} in {self.name!r} is out of range (at most {MAX_WEIGHT:g} "
+                                   "in magnitude)")
             clean[key] = float(value)
         object.__setattr__(self, "values", MappingProxyType(clean))
 

@@ -1,30 +1,41 @@
 """``dataset build``: from a job spec to a verified dataset folder, resumable.
 
-The driver expands the spec into items, reconciles what an earlier run left (sidecars,
-ledger), renders only what is missing on the chosen executor, and compacts the
-result. Killing it at any point and running it again yields the same dataset.
+The driver checks everything it can before writing anything (the job's weights,
+studio and quality, the output folder, the scheduler), expands the spec into items,
+takes the folder's lock (:mod:`vaserender.data.lock`: one writer per folder),
+reconciles what an earlier run left (sidecars, ledger), renders only what is missing
+on the chosen executor, and compacts the result. Killing it at any point and running
+it again yields the same dataset. SIGTERM and SIGHUP stop it as Ctrl-C does: the
+workers are stopped and :class:`~vaserender.errors.Stopped` says how to resume.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
+import logging
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 from vaserender import io
-from vaserender.errors import JobError, Interrupted
+from vaserender.errors import FarmError, InputError, JobError, Stopped
 from vaserender.data.compact import compact
-from vaserender.data.farm import DaskExecutor, EmbeddedExecutor, RenderSettings, append_line, run_items
+from vaserender.data.farm import (STALL_SECONDS, WORKER_TIMEOUT, DaskExecutor, EmbeddedExecutor, RenderSettings,
+                                  append_line, check_scheduler_address, remove_item_files, run_items)
 from vaserender.data.formats import needs_aovs
 from vaserender.data.job import Item, JobSpec, make_items
 from vaserender.data.jobfile import parse_spec, spec_from_record
+from vaserender.data.lock import HOLDER_FILE, LOCK_FILE, describe_holder, hold_folder
 from vaserender.data.sidecars import read_sidecars, valid_sidecar
 from vaserender.data.sources import expand_sources
 
@@ -37,11 +48,15 @@ def load_spec(config: Path | None, overrides: Mapping[str, Any], *, base: Path) 
     where = "command line"
     if config is not None:
         where = str(config)
+        if config.is_dir():
+            raise JobError(f"{config}: is a directory, not a file")
         try:
-            with open(config, "rb") as f:
-                data = tomllib.load(f)
+            text = config.read_bytes().decode("utf-8-sig")
+            data = tomllib.loads(text)
         except FileNotFoundError:
             raise JobError(f"{config}: no such file") from None
+        except UnicodeDecodeError:
+            raise JobError(f"{config}: not a UTF-8 text file") from None
         except tomllib.TOMLDecodeError as err:
             raise JobError(f"{config}: not valid TOML ({err})") from None
         base = config.parent
@@ -59,12 +74,26 @@ def load_spec(config: Path | None, overrides: Mapping[str, Any], *, base: Path) 
                 raise JobError(f"{where}: sources[{i}]: {path}: no such file")
             src = replace(src, path=str(path.resolve()), sha256=hashlib.sha256(path.read_bytes()).hexdigest())
         sources.append(src)
+    from vaserender.render.studio import find_studio
+
+    check_job(spec)
+    return replace(spec, sources=tuple(sources), studio_sha256=_studio_hash(find_studio(spec.studio)))
+
+
+def check_job(spec: JobSpec) -> None:
+    """Load what the job names (studio, quality, the weights of the tables and of each
+    evolved source), so a typo fails before anything is rendered or written."""
     from vaserender.render.studio import find_studio, load_quality, load_studio
 
-    studio_path = find_studio(spec.studio)
-    load_studio(studio_path)
+    load_studio(find_studio(spec.studio))
     load_quality(spec.quality)
-    return replace(spec, sources=tuple(sources), studio_sha256=_studio_hash(studio_path))
+    io.load_weights(spec.weights)
+    for i, src in enumerate(spec.sources):
+        if src.kind in ("evolved", "birkhoff", "map-elites"):
+            try:
+                io.load_weights(src.weights)
+            except InputError as err:
+                raise JobError(f"sources[{i}]: {err}") from None
 
 
 def _studio_hash(studio_path: Path) -> str:
@@ -110,32 +139,71 @@ def folder_job(job_file: Path) -> JobSpec:
     return spec_from_record(job["spec"], where=str(job_file))
 
 
+def _folder_is_new(root: Path) -> bool:
+    """True when ``root`` is absent or holds nothing but the lock, temporaries and an empty
+    ``job.json`` (what a build killed before its first item leaves)."""
+    if not root.exists():
+        return True
+    if not root.is_dir():
+        raise JobError(f"{root} exists and is not a folder")
+    for path in root.iterdir():
+        if path.name in (LOCK_FILE, HOLDER_FILE) or (path.name.startswith(".") and path.name.endswith(".tmp")):
+            continue
+        if path.name == "job.json" and path.is_file() and path.stat().st_size == 0:
+            continue
+        return False
+    return True
+
+
+def check_folder(root: Path, spec: JobSpec) -> bool:
+    """Whether ``root`` holds this job (True: resume) or is new (False); refuses anything else. Reads only."""
+    if _folder_is_new(root):
+        return False
+    job_file = root / "job.json"
+    if not job_file.is_file():
+        raise JobError(f"{root} exists and is not a vaserender dataset of this job; refusing to write into it")
+    try:
+        theirs = folder_job(job_file).hash
+    except JobError as err:
+        theirs = f"unreadable: {err}"
+    except InputError as err:
+        theirs = f"unreadable: {err}"
+    if theirs != spec.hash:
+        raise JobError(
+            f"{root} holds a dataset of another job (spec {theirs}, this job {spec.hash}); "
+            "choose another folder or remove it"
+        )
+    return True
+
+
 def prepare_folder(root: Path, spec: JobSpec, n_items: int, provenance: list) -> bool:
-    """Create the dataset folder or check that it holds this job; True when resuming.
+    """Check that the (locked) dataset folder is new or holds this job, and write ``job.json``
+    when it is new; True when resuming.
 
     The folder's job is read back from its ``job.json`` and hashed by today's rule, so a
     folder written before a field with a default was added still resumes.
     """
-    job_file = root / "job.json"
-    if job_file.is_file():
-        try:
-            theirs = folder_job(job_file).hash
-        except JobError as err:
-            theirs = f"unreadable: {err}"
-        if theirs != spec.hash:
-            raise JobError(
-                f"{root} holds a dataset of another job (spec {theirs}, this job {spec.hash}); "
-                "choose another folder or remove it"
-            )
+    if check_folder(root, spec):
         return True
-    if root.exists() and (not root.is_dir() or any(root.iterdir())):
-        raise JobError(f"{root} exists and is not a vaserender dataset of this job; refusing to write into it")
     root.mkdir(parents=True, exist_ok=True)
-    io.write_json(job_file, {
+    io.write_json(root / "job.json", {
         "spec_hash": spec.hash, "spec": spec.to_dict(), "items": n_items, "sources": provenance,
         "software": _software(),
     })
     return False
+
+
+def check_writable(root: Path) -> None:
+    """Raise the ``OSError`` that writing into ``root`` (or creating it) would meet, before anything is written."""
+    existing = root
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(existing))
+    if hasattr(os, "statvfs") and os.statvfs(existing).f_flag & os.ST_RDONLY:
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(existing))
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(existing))
 
 
 def _software() -> dict[str, str]:
@@ -155,6 +223,51 @@ def _remove_temporaries(root: Path) -> int:
     return removed
 
 
+class _Signalled(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the driver like Ctrl-C's ``KeyboardInterrupt``."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_interrupt() -> Iterator[None]:
+    """While the block runs, SIGTERM and SIGHUP interrupt it as Ctrl-C does (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    stopping = []
+
+    def handler(signum, frame):
+        if not stopping:  # a second signal while stopping must not cut the clean-up short
+            stopping.append(signum)
+            raise _Signalled(signum)
+
+    names = [s for s in ("SIGTERM", "SIGHUP") if hasattr(signal, s)]
+    previous = {name: signal.signal(getattr(signal, name), handler) for name in names}
+    try:
+        yield
+    finally:
+        for name, old in previous.items():
+            signal.signal(getattr(signal, name), old)
+
+
+@contextlib.contextmanager
+def _dask_logs_to(log: "_Log") -> Iterator[None]:
+    """Send the ``distributed`` library's log records to ``job.log`` instead of the terminal."""
+    logger = logging.getLogger("distributed")
+    handler = logging.FileHandler(log.path, encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s", "%Y-%m-%dT%H:%M:%S"))
+    old_handlers, old_propagate = logger.handlers[:], logger.propagate
+    logger.handlers, logger.propagate = [handler], False
+    try:
+        yield
+    finally:
+        logger.handlers, logger.propagate = old_handlers, old_propagate
+        handler.close()
+
+
 def build(
     spec: JobSpec,
     root: Path,
@@ -166,15 +279,61 @@ def build(
     recycle_after: int = 0,
     renderer: str = "vaserender.data.farm:studio_renderer",
     progress: bool = True,
+    wait: float | None = None,
+    worker_timeout: float = WORKER_TIMEOUT,
+    stall_seconds: float = STALL_SECONDS,
 ) -> BuildReport:
-    """Build (or resume) the dataset of ``spec`` in ``root``."""
+    """Build (or resume) the dataset of ``spec`` in ``root``.
+
+    Nothing is written until the job, the folder and the scheduler have passed their
+    checks. ``wait``: seconds to wait for another build holding the folder (None: refuse
+    at once). ``worker_timeout`` and ``stall_seconds``: see :mod:`vaserender.data.farm`.
+    Raises :class:`~vaserender.errors.Stopped` on Ctrl-C, SIGTERM or SIGHUP.
+    """
+    logs: list[_Log] = []  # the folder's log, once the folder is held
+    with _signals_interrupt(), contextlib.ExitStack() as stack:
+        try:
+            return _build(spec, root, stack, logs, base=base, workers=workers, scheduler=scheduler,
+                          retries=retries, recycle_after=recycle_after, renderer=renderer, progress=progress,
+                          wait=wait, worker_timeout=worker_timeout, stall_seconds=stall_seconds)
+        except KeyboardInterrupt as err:
+            signum = err.signum if isinstance(err, _Signalled) else signal.SIGINT
+            message = f"stopped by {signal.Signals(signum).name}; run the same command again to resume"
+            for log in logs:
+                log(message)
+            stack.close()  # stops the workers, then releases the lock
+            raise Stopped(message, signal=int(signum)) from None
+
+
+def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *, base: Path, workers: int,
+           scheduler: str | None, retries: int, recycle_after: int, renderer: str, progress: bool,
+           wait: float | None, worker_timeout: float, stall_seconds: float) -> BuildReport:
     start = time.perf_counter()
+    check_job(spec)
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+    check_writable(root)
+    check_folder(root, spec)
+    cores = os.cpu_count() or 1
+    settings = RenderSettings(
+        studio=spec.studio, quality=spec.quality, size=spec.size, exr=needs_aovs(spec.formats),
+        threads=0 if scheduler else max(1, cores // workers), recycle_after=recycle_after, renderer=renderer,
+    )
+    executor = None
+    if scheduler is not None:  # reachable, with a worker, before anything is written
+        executor = DaskExecutor(settings, root, address=scheduler, worker_timeout=worker_timeout)
+        stack.callback(executor.close)
     expansion = expand_sources(spec, base=base)
     items = make_items(spec, expansion.ids, expansion.sources, expansion.genotypes)
     if not items:
         raise JobError("the job has no vases")
+
+    held = stack.enter_context(hold_folder(root, wait=wait))
     resuming = prepare_folder(root, spec, len(items), expansion.provenance)
     log = _Log(root / LOG)
+    logs.append(log)
+    if held.previous is not None:
+        log(f"taking over the folder from a build that did not stop cleanly: {describe_holder(held.previous)}")
     log(f"{'resume' if resuming else 'start'} job {spec.hash}: {len(items)} items; removed "
         f"{_remove_temporaries(root)} temporary files")
     (root / FAILED).unlink(missing_ok=True)
@@ -193,15 +352,11 @@ def build(
     pending = [it for it in items if it.index not in done]
     log(f"{len(done)} items verified, {len(pending)} to render")
 
-    cores = os.cpu_count() or 1
-    settings = RenderSettings(
-        studio=spec.studio, quality=spec.quality, size=spec.size, exr=needs_aovs(spec.formats),
-        threads=0 if scheduler else max(1, cores // workers), recycle_after=recycle_after, renderer=renderer,
-    )
     failed: list[dict[str, Any]] = []
     render_seconds = 0.0
     if pending:
         bar = _Progress(len(items), len(done), enabled=progress)
+        stack.callback(bar.close)
 
         def on_done(result: dict[str, Any]) -> None:
             nonlocal render_seconds
@@ -213,6 +368,7 @@ def build(
             bar.advance(done=True)
 
         def on_failed(item: Item, error: str, attempts: int) -> None:
+            remove_item_files(root, item)  # a worker that died mid-item may have left one image
             record = {"index": item.index, "vase_id": item.vase_id, "error": error, "attempts": attempts}
             append_line(root / FAILED, record)
             append_line(root / LEDGER, {**record, "status": "failed"})
@@ -222,20 +378,22 @@ def build(
         def on_attempt_failed(item: Item, error: str, attempt: int) -> None:
             log(f"item {item.index} ({item.vase_id}) attempt {attempt} failed: {error}")
 
-        executor = DaskExecutor(settings, root, address=scheduler) if scheduler else EmbeddedExecutor(
-            settings, root, workers=workers)
+        if executor is None:
+            executor = EmbeddedExecutor(settings, root, workers=workers)
+        else:
+            stack.enter_context(_dask_logs_to(log))
+        stopping = stack.enter_context(contextlib.ExitStack())
+        stopping.callback(executor.terminate)  # on any way out but success, the workers are stopped
         try:
             report = run_items(pending, executor, retries=retries, on_done=on_done, on_failed=on_failed,
-                               on_attempt_failed=on_attempt_failed)
-            failed = report.failed
-            executor.close()
-        except KeyboardInterrupt:
-            executor.terminate()
-            log("interrupted; run the same command again to resume")
-            raise Interrupted(f"interrupted with {len(done)} of {len(items)} items done; "
-                              "run the same command again to resume") from None
-        finally:
-            bar.close()
+                               on_attempt_failed=on_attempt_failed, stall_seconds=stall_seconds)
+        except FarmError as err:
+            log(f"stopped: {err}")
+            raise
+        stopping.pop_all()
+        executor.close()
+        failed = report.failed
+        bar.close()
     counts = compact(root, spec, items, done, failed=len(failed))
     wall = time.perf_counter() - start
     log(f"finished: {len(done)} done, {len(failed)} failed, {wall:.1f} s")
@@ -289,3 +447,4 @@ class _Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.stop()
+            self._bar = None

@@ -5,6 +5,11 @@ and writes an item's images under temporary names, renames them, and writes the
 item's sidecar (its files' checksums) last: a sidecar marks the item done. Only the
 driver appends to the ledger. Executors: embedded worker processes (the default, no
 servers) or a Dask distributed cluster (``tcp://host:port``).
+
+Faults end the build with a :class:`~vaserender.errors.FarmError` (one line, with how to
+resume) rather than a hang: a worker that cannot build its renderer, a pool whose
+fresh workers die before they are ready, a Dask cluster left without workers for
+``worker_timeout`` seconds, a lost scheduler, or no item finishing for ``stall_seconds``.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import re
 import time
 import traceback
 from collections import deque
@@ -21,7 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
-from vaserender.io import write_json
+from vaserender.errors import FarmError, SetupError, WorkerStartError
+from vaserender.io import inside, write_json
 from vaserender.data.formats import item_files
 from vaserender.data.job import Item
 from vaserender.render.pipeline import RenderFunction, Vase, render_to_files, renderer_function
@@ -29,6 +36,12 @@ from vaserender.render.pipeline import RenderFunction, Vase, render_to_files, re
 SIDECAR_DIR = "items"
 #: Folder of the EXRs in a dataset (the PNGs go in their split's folder).
 AOV_DIR = "aov"
+#: How often (seconds) the driver looks at its workers while it waits for items.
+POLL_SECONDS = 2.0
+#: Default seconds a Dask cluster may be without workers (at the start, or after losing them all).
+WORKER_TIMEOUT = 60.0
+#: Default seconds with no item finished before the build gives up (0: never).
+STALL_SECONDS = 3600.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,11 +86,21 @@ class Worker:
 
     def _renderer(self) -> RenderFunction:
         if self._render is None or (self.settings.recycle_after and self._items >= self.settings.recycle_after):
-            module, attr = self.settings.renderer.split(":")
             self._render = None  # free the old scene before building the new one
-            self._render = getattr(importlib.import_module(module), attr)(self.settings)
+            try:
+                module, attr = self.settings.renderer.split(":")
+                self._render = getattr(importlib.import_module(module), attr)(self.settings)
+            except Exception as err:  # noqa: BLE001 - any failure here fails every item alike
+                cause = "".join(traceback.format_exception_only(type(err), err)).strip()
+                raise WorkerStartError(f"a worker cannot build its renderer ({self.settings.renderer}): "
+                                       f"{cause}") from None
             self._items = 0
         return self._render
+
+    def ready(self) -> int:
+        """Build the renderer now (so a worker that cannot start says so at once); returns the pid."""
+        self._renderer()
+        return os.getpid()
 
     def run(self, item: Item, root: str) -> dict[str, Any]:
         """Render both orientations of ``item`` into ``root``; returns the sidecar and timings.
@@ -87,23 +110,33 @@ class Worker:
         once every file is on disk. An image that fails fails the item.
         """
         base = Path(root)
+        expected = item_files(item, ("exr",) if self.settings.exr else ())
+        for rel in expected:
+            inside(base, rel)  # names are data: no item writes outside the dataset folder
         render = self._renderer()
         vase = Vase(index=item.index, vase_id=item.vase_id, genotype=item.genotypes(), seeds=item.seeds,
                     folder=item.split)
         start = time.perf_counter()
         outcomes = list(render_to_files(render, [vase], base, exr=self.settings.exr, exr_folder=AOV_DIR))
         seconds = time.perf_counter() - start
-        for outcome in outcomes:
-            if outcome.error is not None:
-                raise outcome.error
         files = {f.path: f.sha256 for outcome in outcomes for f in outcome.files}
-        expected = item_files(item, ("exr",) if self.settings.exr else ())
-        if sorted(files) != sorted(expected):
+        errors = [outcome.error for outcome in outcomes if outcome.error is not None]
+        if errors or sorted(files) != sorted(expected):
+            remove_item_files(base, item)  # a failed item leaves nothing behind
+            if errors:
+                raise errors[0]
             raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {sorted(expected)}")
         sidecar = {"index": item.index, "vase_id": item.vase_id, "files": files}
         write_json(sidecar_path(base, item.index), sidecar)
         self._items += 1
         return {**sidecar, "render_seconds": seconds, "worker": os.getpid()}
+
+
+def remove_item_files(root: Path, item: Item) -> None:
+    """Delete whatever a worker may have written for ``item`` (its images, EXRs, sidecar)."""
+    for rel in item_files(item, ("exr",)):
+        inside(root, rel).unlink(missing_ok=True)
+    sidecar_path(root, item.index).unlink(missing_ok=True)
 
 
 # ----------------------------------------------------------------- executors
@@ -113,10 +146,12 @@ class Executor(Protocol):
     capacity: int
 
     def submit(self, item: Item) -> Any: ...
-    def wait_any(self, handles: Iterable[Any]) -> set[Any]: ...
+    def wait_any(self, handles: Iterable[Any], timeout: float) -> set[Any]: ...
     def result(self, handle: Any) -> dict[str, Any]: ...
+    def check(self) -> None: ...
     def restart(self) -> None: ...
     def close(self) -> None: ...
+    def terminate(self) -> None: ...
 
 
 _process_worker: Worker | None = None  # one per worker process, set by the pool initializer
@@ -131,8 +166,16 @@ def _process_task(item: Item, root: str) -> dict[str, Any]:
     return _process_worker.run(item, root)
 
 
+def _process_ready() -> int:
+    return _process_worker.ready()
+
+
 class EmbeddedExecutor:
-    """Worker processes on this machine (spawned, so no renderer state is forked)."""
+    """Worker processes on this machine (spawned, so no renderer state is forked).
+
+    A fresh pool is asked to build its renderer before it gets items: a worker that
+    cannot start is a :class:`~vaserender.errors.FarmError`, not a failed item.
+    """
 
     def __init__(self, settings: RenderSettings, root: Path, *, workers: int = 1):
         import multiprocessing
@@ -143,20 +186,34 @@ class EmbeddedExecutor:
         self._pool = self._start()
 
     def _start(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=self._context, initializer=_init_process,
-            initargs=(self.settings,),
-        )
+        try:
+            pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=self._context, initializer=_init_process,
+                initargs=(self.settings,),
+            )
+            ready = pool.submit(_process_ready)
+            ready.result()
+        except BrokenProcessPool:
+            raise FarmError("a worker process died while starting (out of memory, or a broken "
+                            "installation?); nothing was rendered by it") from None
+        except WorkerStartError as err:
+            raise FarmError(str(err)) from None
+        except OSError as err:
+            raise FarmError(f"cannot start a worker process: {err.strerror or err}") from None
+        return pool
 
     def submit(self, item: Item):
         return self._pool.submit(_process_task, item, self.root)
 
-    def wait_any(self, handles):
-        done, _ = wait(list(handles), return_when=FIRST_COMPLETED)
+    def wait_any(self, handles, timeout: float):
+        done, _ = wait(list(handles), timeout=timeout, return_when=FIRST_COMPLETED)
         return set(done)
 
     def result(self, handle):
         return handle.result()
+
+    def check(self) -> None:
+        pass  # a lost worker process breaks the pool, which run_items restarts
 
     def restart(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -166,8 +223,15 @@ class EmbeddedExecutor:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
     def terminate(self) -> None:
-        for process in list(getattr(self._pool, "_processes", {}).values()):
+        """Stop every worker process now and wait until each is gone."""
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        for process in processes:
             process.terminate()
+        for process in processes:
+            process.join(timeout=10)
+            if process.is_alive():
+                process.kill()
+                process.join(timeout=10)
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
@@ -182,33 +246,89 @@ def _dask_task(item: Item, root: str, settings: RenderSettings) -> dict[str, Any
     return state.run(item, root)
 
 
-class DaskExecutor:
-    """Items as tasks on a Dask distributed cluster; workers must see the dataset folder."""
+#: A Dask scheduler address: ``tcp://host:port`` (or tls://, inproc://, ucx://); host a name, IPv4 or [IPv6].
+SCHEDULER_ADDRESS = re.compile(r"(tcp|tls|ucx|inproc)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:[0-9]{1,5})?(/[\w.-]*)?")
 
-    def __init__(self, settings: RenderSettings, root: Path, *, address: str):
+
+def check_scheduler_address(address: str) -> str:
+    """``address`` itself when it reads as a scheduler address; raises :class:`SetupError` otherwise."""
+    if not SCHEDULER_ADDRESS.fullmatch(address):
+        raise SetupError(f"--scheduler {address!r} is not a Dask scheduler address; give one like tcp://10.0.0.5:8786")
+    return address
+
+
+class DaskExecutor:
+    """Items as tasks on a Dask distributed cluster; workers must see the dataset folder.
+
+    Connecting waits up to ``worker_timeout`` seconds for a first worker; later, a
+    cluster without workers for that long, or a lost scheduler, is a
+    :class:`~vaserender.errors.FarmError` that says how to resume.
+    """
+
+    def __init__(self, settings: RenderSettings, root: Path, *, address: str,
+                 worker_timeout: float = WORKER_TIMEOUT):
         from distributed import Client
 
-        self.settings, self.root = settings, str(Path(root).resolve())
+        self.settings, self.root, self.address = settings, str(Path(root).resolve()), check_scheduler_address(address)
+        self.worker_timeout = worker_timeout
         try:
-            self._client = Client(address, timeout="20s")
-        except OSError as err:
-            from vaserender.errors import VaserenderError
+            self._client = Client(address, timeout=f"{max(1.0, min(worker_timeout, 20.0))}s")
+        except (OSError, ValueError) as err:
+            raise SetupError(f"cannot reach the Dask scheduler at {address} ({err})") from None
+        try:
+            self._client.wait_for_workers(1, timeout=worker_timeout)
+        except (TimeoutError, OSError) as err:
+            self._client.close()
+            raise SetupError(f"no Dask worker joined the scheduler at {address} within {worker_timeout:g} s "
+                             f"({type(err).__name__}); start workers with `dask worker {address}`") from None
+        self.capacity = max(1, 2 * self._workers())
+        self._no_workers_since: float | None = None
 
-            raise VaserenderError(f"cannot reach the Dask scheduler at {address} ({err})") from None
-        workers = len(self._client.scheduler_info().get("workers", {}))
-        self.capacity = max(1, 2 * workers)
+    def _workers(self) -> int:
+        try:
+            return len(self._client.nthreads())
+        except Exception as err:  # noqa: BLE001 - distributed raises several types for a lost scheduler
+            raise self._lost(err) from None
+
+    def _lost(self, err: BaseException) -> FarmError:
+        return FarmError(f"lost the Dask scheduler at {self.address} ({type(err).__name__}: {err}); "
+                         "restart it and its workers, then run the same command again to resume")
 
     def submit(self, item: Item):
-        return self._client.submit(_dask_task, item, self.root, self.settings, pure=False, retries=0)
+        try:
+            return self._client.submit(_dask_task, item, self.root, self.settings, pure=False, retries=0)
+        except Exception as err:  # noqa: BLE001
+            raise self._lost(err) from None
 
-    def wait_any(self, handles):
+    def wait_any(self, handles, timeout: float):
         from distributed import wait as dask_wait
 
-        done, _ = dask_wait(list(handles), return_when="FIRST_COMPLETED")
+        try:
+            done, _ = dask_wait(list(handles), timeout=timeout, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return set()
+        except Exception as err:  # noqa: BLE001
+            raise self._lost(err) from None
         return set(done)
 
     def result(self, handle):
+        if handle.status == "cancelled" or self._client.status not in ("running", "connecting"):
+            raise self._lost(RuntimeError(f"the client is {self._client.status}"))
         return handle.result()
+
+    def check(self) -> None:
+        """Raise :class:`FarmError` once the cluster has had no worker for ``worker_timeout`` seconds."""
+        if self._client.status not in ("running", "connecting"):
+            raise self._lost(RuntimeError(f"the client is {self._client.status}"))
+        if self._workers():
+            self._no_workers_since = None
+            return
+        now = time.monotonic()
+        if self._no_workers_since is None:
+            self._no_workers_since = now
+        elif now - self._no_workers_since > self.worker_timeout:
+            raise FarmError(f"every Dask worker left the scheduler at {self.address} and none came back in "
+                            f"{self.worker_timeout:g} s; start workers, then run the same command again to resume")
 
     def restart(self) -> None:
         pass  # the scheduler reschedules work of a lost worker itself
@@ -217,6 +337,10 @@ class DaskExecutor:
         self._client.close()
 
     def terminate(self) -> None:
+        try:
+            self._client.cancel(list(self._client.futures.values()), force=True)
+        except Exception:  # noqa: BLE001 - the scheduler may be gone already
+            pass
         self.close()
 
 
@@ -238,14 +362,18 @@ def run_items(
     on_done: Callable[[dict[str, Any]], None],
     on_failed: Callable[[Item, str, int], None],
     on_attempt_failed: Callable[[Item, str, int], None] = lambda item, error, attempt: None,
+    stall_seconds: float = STALL_SECONDS,
 ) -> FarmReport:
     """Render ``items`` on ``executor``; retry a failing item up to ``retries`` times.
 
     At most ``executor.capacity`` items are in flight, so a lost worker costs only the
     items it held. A worker process that dies breaks the pool: the pool is restarted
-    and every item it held counts one failed attempt.
+    and every item it held counts one failed attempt. A worker that cannot build its
+    renderer, or ``stall_seconds`` (> 0) with no item finished, raises
+    :class:`~vaserender.errors.FarmError`.
     """
     start = time.perf_counter()
+    last_progress = time.monotonic()
     queue = deque(items)
     attempts: dict[int, int] = {}
     inflight: dict[Any, Item] = {}
@@ -276,13 +404,25 @@ def run_items(
                 broken = True
                 break
         if not broken:
-            for handle in executor.wait_any(inflight):
+            ready = executor.wait_any(inflight, timeout=POLL_SECONDS)
+            if ready:
+                last_progress = time.monotonic()
+            else:
+                executor.check()
+                if stall_seconds > 0 and time.monotonic() - last_progress > stall_seconds:
+                    raise FarmError(f"no item finished in {stall_seconds:g} s ({len(inflight)} in flight); "
+                                    "check the workers, then run the same command again to resume")
+            for handle in ready:
                 item = inflight.pop(handle)
                 try:
                     result = executor.result(handle)
                 except BrokenProcessPool:
                     broken = True
                     failure(item, "the worker process died")
+                except WorkerStartError as err:
+                    raise FarmError(str(err)) from None
+                except FarmError:
+                    raise
                 except Exception as err:  # noqa: BLE001 - any item error is recorded and retried
                     failure(item, "".join(traceback.format_exception_only(type(err), err)).strip())
                 else:

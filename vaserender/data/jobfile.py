@@ -15,6 +15,8 @@ from vaserender.errors import JobError
 from vaserender.data.formats import FORMATS, REQUIRED_FORMATS
 from vaserender.data.job import DEFAULT_FORMATS, DEFAULT_SPLITS, SOURCE_KINDS, SPLITS, JobSpec, Source
 
+#: Largest job seed: it is stored in int64 columns.
+MAX_SEED = 2**63 - 1
 #: Boolean keys of older job files, each switching one format on or off.
 LEGACY_FORMAT_KEYS = ("exr", "webdataset")
 
@@ -53,7 +55,7 @@ def parse_spec(data: Mapping[str, Any], *, where: str = "job") -> JobSpec:
     if not isinstance(raw_sources, list) or not raw_sources:
         raise JobError(f"{where}: 'sources' must be a non-empty list of tables ([[sources]])")
     sources = tuple(_parse_source(s, f"{where}: sources[{i}]") for i, s in enumerate(raw_sources))
-    seed = _int(data.get("seed", 0), f"{where}: 'seed'", low=0)
+    seed = _int(data.get("seed", 0), f"{where}: 'seed'", low=0, high=MAX_SEED)
     size = _int(data.get("size", 512), f"{where}: 'size'", low=16, high=4096)
     shard = _int(data.get("shard_size", 1000), f"{where}: 'shard_size'", low=1)
     for key in ("studio", "quality", "weights"):

@@ -2,11 +2,15 @@
 
 It draws the vase's silhouette from its profile, so images still differ per vase and
 orientation. Environment variables make chosen items misbehave:
-``VASERENDER_TEST_FAIL_ITEM`` (always raises) and ``VASERENDER_TEST_DIE_ITEM`` with
-``VASERENDER_TEST_MARKS`` (the worker process dies on the item's first attempt).
+``VASERENDER_TEST_FAIL_ITEM`` (always raises; with ``VASERENDER_TEST_FAIL_ORIENTATION``
+only that orientation does, after the other one is written),
+``VASERENDER_TEST_DIE_ITEM`` with ``VASERENDER_TEST_MARKS`` (the worker process dies on
+the item's first attempt), and ``VASERENDER_TEST_SLOW`` (seconds each image takes).
+:func:`dying_renderer` is a renderer whose worker process dies while it starts.
 """
 
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +23,10 @@ def silhouette_renderer(settings):
     size = settings.size
 
     def render(vase, *, orientation, seed, aovs):
-        if str(vase.index) == os.environ.get("VASERENDER_TEST_FAIL_ITEM"):
-            raise RuntimeError(f"item {vase.index} cannot be rendered")
+        time.sleep(float(os.environ.get("VASERENDER_TEST_SLOW", "0")))
+        if str(vase.index) == os.environ.get("VASERENDER_TEST_FAIL_ITEM") and os.environ.get(
+                "VASERENDER_TEST_FAIL_ORIENTATION", orientation) == orientation:
+            raise RuntimeError(f"item {vase.index} cannot be rendered {orientation}")
         if str(vase.index) == os.environ.get("VASERENDER_TEST_DIE_ITEM"):
             mark = Path(os.environ["VASERENDER_TEST_MARKS"]) / f"died-{vase.index}"
             if not mark.exists():
@@ -36,3 +42,7 @@ def silhouette_renderer(settings):
         return RenderedImage(rgba=rgba, metadata={"seed": seed, "orientation": orientation, "studio": "double"})
 
     return render
+
+
+def dying_renderer(settings):
+    os._exit(3)  # as a worker killed while it loads the renderer (out of memory, a broken library)

@@ -150,3 +150,87 @@ def test_missing_output_parent_that_is_a_file_names_the_path(tmp_path):
     res = invoke("sample", "-n", 3, "--seed", 1, "-o", tmp_path / "f" / "v.jsonl")
     assert res.exit_code == 1
     assert res.stderr == f"Error: {tmp_path / 'f'}: Not a directory\n"
+
+
+# ----------------------------------------------------------------- bad inputs that used to raise a traceback
+
+
+def assert_clean(res, code: int, *needles: str) -> None:
+    assert res.exit_code == code, res.output
+    assert "Traceback" not in res.output and "This is a bug" not in res.output
+    for needle in needles:
+        assert needle in res.output, res.output
+
+
+@pytest.mark.parametrize("text, needle", [
+    ('{"x": [1e999, 0.2, 0.3, 0.4, 0.5], "breaks": [0, 0, 0]}', "field 'x[0]' = 1e999 is out of range of a float"),
+    ('{"x": [1' + "0" * 400 + ', 0.2, 0.3, 0.4, 0.5], "breaks": [0, 0, 0]}', "field 'x[0]' = 1000"),
+    ('{"x": [0.1, 0.2, 0.3, 0.4, 0.5], "breaks": [0, 0, 1' + "0" * 30 + ']}', "field 'breaks[2]'"),
+    ('{"x": [0.1, 0.2, 0.3, 0.4, 0.5], "breaks": [0, 0, 0], "id": 1' + "0" * 5000 + '}', "field 'id'"),
+    ('{"x": [1e300, 0.2, 0.3, 0.4, 0.5], "breaks": [0, 0, 0]}', "field 'x[0]' = 1e+300 is out of range"),
+    ('{"x": [0.1, NaN, 0.3, 0.4, 0.5], "breaks": [0, 0, 0]}', "field 'x[1]' = NaN is not a number"),
+    ('{"x": [0.1, 0.2, 0.3, 0.4, -Infinity], "breaks": [0, 0, 0]}', "field 'x[4]' = -Infinity is not a number"),
+    ('{"x": [0.1, 0.2, 0.3, 0.4, 0.5], "x": [0, 0, 0, 0, 0], "breaks": [0, 0, 0]}', "field 'x' appears twice"),
+    ("[" * 100_000, "not valid JSON (nested too deeply)"),
+])
+def test_out_of_range_numbers_are_one_line_naming_file_line_and_field(tmp_path, text, needle):
+    path = write_lines(tmp_path / "v.jsonl", [json.dumps(GOOD), text])
+    res = invoke("measure", path, "-o", tmp_path / "m.jsonl")
+    assert_clean(res, 1, f"{path}, line 2: ", needle)
+    assert not (tmp_path / "m.jsonl").exists()
+
+
+def test_huge_and_repeated_weights_are_refused(tmp_path):
+    path = write_lines(tmp_path / "v.jsonl", [json.dumps(GOOD)])
+    for text, needle in (('{"balance": 1e308}', "'balance' in"), ('{"balance": 1' + "0" * 30 + "}", "out of range"),
+                         ('{"balance": 1, "balance": 2}', "'balance' appears twice")):
+        (tmp_path / "w.json").write_text(text)
+        res = invoke("measure", path, "--weights", tmp_path / "w.json", "-o", tmp_path / "m.jsonl")
+        assert_clean(res, 1, "w.json", needle)
+
+
+def test_a_folder_given_as_a_file_is_reported_as_a_folder(tmp_path):
+    (tmp_path / "d.jsonl").mkdir()
+    assert_clean(invoke("measure", tmp_path / "d.jsonl", "-o", tmp_path / "m.jsonl"), 1, "is a directory")
+    with pytest.raises(InputError, match="is a directory"):
+        io.read_json(tmp_path / "d.jsonl")
+
+
+def test_a_byte_order_mark_is_accepted_in_every_text_input(tmp_path):
+    path = tmp_path / "v.jsonl"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(GOOD).encode() + b"\n")
+    assert len(io.read_genotypes(path)[1]) == 1
+    (tmp_path / "w.json").write_bytes(b"\xef\xbb\xbf" + b'{"balance": 1.0}')
+    assert io.load_weights(str(tmp_path / "w.json")).get("balance") == 1.0
+    from vaserender.data.build import load_spec
+
+    (tmp_path / "job.toml").write_bytes(b"\xef\xbb\xbf" + b"seed = 4\n[[sources]]\nkind = 'random'\ncount = 2\n")
+    assert load_spec(tmp_path / "job.toml", {}, base=tmp_path).seed == 4
+
+
+def test_binary_toml_nan_threshold_small_size_and_mixed_parquet_are_clean(tmp_path):
+    (tmp_path / "job.toml").write_bytes(b"\x00\xff\xfe\x80seed")
+    assert_clean(invoke("dataset", "build", tmp_path / "job.toml", "-o", tmp_path / "ds"), 1,
+                 "job.toml: not a UTF-8 text file")
+    path = write_lines(tmp_path / "v.jsonl", [json.dumps(dict(GOOD, extra=1)),
+                                              json.dumps(dict(GOOD, x=[3.1, -2.2, 0.3, 1.4, 0.6], extra="a"))])
+    assert_clean(invoke("select", path, "--count", 1, "--threshold", "nan", "--weights", "final",
+                        "-o", tmp_path / "s.jsonl"), 2, "must be a finite number")
+    assert_clean(invoke("select", path, "--count", 2, "--threshold", 0.001, "--weights", "final",
+                        "-o", tmp_path / "s.parquet"), 1, "s.parquet: cannot be written as Parquet: field 'extra' holds number and str values")
+    assert not (tmp_path / "s.parquet").exists()
+    assert_clean(invoke("render", path, "-o", tmp_path / "r", "--size", 8), 1, "--size must be from 16 to 4096")
+    assert not (tmp_path / "ds").exists() and not (tmp_path / "r").exists()
+
+
+def test_verify_reports_a_corrupt_metadata_file(tmp_path):
+    from vaserender.data.build import build, load_spec
+
+    root = tmp_path / "ds"
+    build(load_spec(None, {"quality": "draft", "size": 32, "sources": [{"kind": "random", "count": 2}]}, base=tmp_path),
+          root, base=tmp_path, renderer="farm_doubles:silhouette_renderer", progress=False)
+    meta = next(root.glob("*/metadata.jsonl"))
+    meta.write_bytes(b'{"file_name": \xff\xfe not json\n')
+    res = invoke("dataset", "verify", root)
+    assert_clean(res, 1, "problems")
+    assert "checksum mismatch" in res.output and "imagefolder" in res.output

@@ -181,11 +181,29 @@ def write_records(path: str | os.PathLike, records: Iterable[Mapping[str, Any]])
             import pyarrow as pa
             import pyarrow.parquet as pq
 
-            pq.write_table(pa.Table.from_pylist(records), tmp)
+            try:
+                table = pa.Table.from_pylist(records)
+            except (pa.ArrowInvalid, pa.ArrowTypeError) as err:
+                raise InputError(f"cannot be written as Parquet: {_mixed_field(records) or err}", file=path) from None
+            pq.write_table(table, tmp)
         else:
             with open(tmp, "w", encoding="utf-8") as f:
                 for rec in records:
                     f.write(json.dumps(rec, allow_nan=False) + "\n")
+
+
+def _mixed_field(records: list[Mapping[str, Any]]) -> str | None:
+    """``"field 'extra' holds int and str values"`` for the first field whose values differ in type."""
+    types: dict[str, set[str]] = {}
+    for rec in records:
+        for key, value in rec.items():
+            if value is not None:
+                types.setdefault(key, set()).add("number" if isinstance(value, (int, float)) and not isinstance(
+                    value, bool) else type(value).__name__)
+    for key, names in types.items():
+        if len(names) > 1:
+            return f"field {key!r} holds {' and '.join(sorted(names))} values"
+    return None
 
 
 def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import traceback
 from typing import Iterator
 
@@ -84,3 +85,10 @@ def name_list(text: str) -> tuple[str, ...]:
     """``"a, b,"`` as ``("a", "b")``: comma-separated names, blanks dropped."""
     return tuple(v.strip() for v in text.split(",") if v.strip())
 
+
+
+def finite(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    """A click callback: refuse NaN and infinite values of a float option (``click.FloatRange`` lets NaN through)."""
+    if value is not None and not math.isfinite(value):
+        raise click.BadParameter(f"must be a finite number, got {value}")
+    return value

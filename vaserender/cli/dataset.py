@@ -60,7 +60,7 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
     dataset was built but some items failed (failed.jsonl); 130/143/129 stopped by
     SIGINT/SIGTERM/SIGHUP.
     """
-    from vaserender.data.build import build as run_build, load_spec
+    from vaserender.data.build import build as run_build, load_spec, send_dask_logs_to
 
     sources = []
     for kind, count in (("random", n_random), ("evolved", n_evolved), ("birkhoff", n_birkhoff), ("map-elites", n_map_elites)):
@@ -78,6 +78,8 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
     if config is None and not sources:
         raise UsageError("give a CONFIG.toml or at least one source (--random, --evolved, --birkhoff, --map-elites, --control, --genotypes)")
     spec = load_spec(config, overrides, base=Path.cwd())
+    if scheduler is not None:
+        send_dask_logs_to(output / "job.log")
     report = run_build(spec, output, base=Path.cwd(), workers=workers, scheduler=scheduler, retries=retries,
                        recycle_after=recycle_after, progress=not quiet, wait=math.inf if wait else None,
                        worker_timeout=worker_timeout, stall_seconds=stall_timeout)

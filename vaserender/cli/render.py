@@ -11,6 +11,8 @@ import click
 
 from vaserender.cli.common import UsageError
 
+#: Image sides ``render`` accepts, as the README states and ``dataset build`` checks (the renderer allows smaller).
+SIZE_RANGE = (16, 4096)
 ORIENTATION_CHOICES = {"both": ("upright", "inverted"), "upright": ("upright",), "inverted": ("inverted",)}
 
 
@@ -63,13 +65,12 @@ def render(file: Path, output: Path, studio: str, quality: str, size: int, exr: 
       vaserender render outputs/vases.jsonl -o outputs/images --studio thesis --quality draft --size 256
     """
     from vaserender.io import read_genotypes, write_json
-    from vaserender.render.mitsuba import MAX_SIZE, MIN_SIZE
     from vaserender.render.pipeline import job_vases
     from vaserender.render.studio import load_quality, load_studio
 
     # Validate everything before rendering anything.
-    if not MIN_SIZE <= size <= MAX_SIZE:
-        raise UsageError(f"--size must be from {MIN_SIZE} to {MAX_SIZE} pixels, got {size}")
+    if not SIZE_RANGE[0] <= size <= SIZE_RANGE[1]:
+        raise UsageError(f"--size must be from {SIZE_RANGE[0]} to {SIZE_RANGE[1]} pixels, got {size}")
     the_studio = load_studio(studio)
     the_quality = load_quality(quality)
     ids, genotypes = read_genotypes(file)

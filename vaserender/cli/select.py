@@ -6,13 +6,14 @@ from pathlib import Path
 
 import click
 
+from vaserender.cli.common import finite
 from vaserender.cli.outputs import check_output, check_png, write_rows_and_picture
 
 
 @click.command()
 @click.argument("vase_file", type=click.Path(path_type=Path))
 @click.option("-k", "--count", type=click.IntRange(1, 100_000), default=10, show_default=True, help="How many vases to pick.")
-@click.option("--threshold", type=click.FloatRange(0), default=10.0, show_default=True, help="No two picked vases are closer than this difference D (SPEC §6).")
+@click.option("--threshold", type=click.FloatRange(0), default=10.0, show_default=True, callback=finite, help="No two picked vases are closer than this difference D (SPEC §6).")
 @click.option("--weights", "weights_spec", default=None, help="Rank by the style score under these weights (preset or JSON file) instead of each record's 'fitness'.")
 @click.option("--invariant/--plain", default=True, show_default=True, help="Compare vases in both orientations (a vase and its upside-down copy are one design) or as given.")
 @click.option("--standardisation", type=click.Path(path_type=Path), default=None)

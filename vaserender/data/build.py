@@ -256,16 +256,53 @@ def _signals_interrupt() -> Iterator[None]:
 @contextlib.contextmanager
 def _dask_logs_to(log: "_Log") -> Iterator[None]:
     """Send the ``distributed`` library's log records to ``job.log`` instead of the terminal."""
-    logger = logging.getLogger("distributed")
     handler = logging.FileHandler(log.path, encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s", "%Y-%m-%dT%H:%M:%S"))
-    old_handlers, old_propagate = logger.handlers[:], logger.propagate
-    logger.handlers, logger.propagate = [handler], False
+    loggers = _dask_loggers()
+    saved = [(logger, logger.handlers[:], logger.propagate) for logger in loggers]
+    for logger in loggers:
+        logger.handlers, logger.propagate = [], True
+    top = logging.getLogger("distributed")
+    top.handlers, top.propagate = [handler], False
     try:
         yield
     finally:
-        logger.handlers, logger.propagate = old_handlers, old_propagate
+        for logger, handlers, propagate in saved:
+            logger.handlers, logger.propagate = handlers, propagate
         handler.close()
+
+
+def send_dask_logs_to(path: Path) -> None:
+    """For the rest of the process, write the ``distributed`` library's log records to ``path``
+    (created on the first record) rather than the terminal. The command line does this for a
+    Dask build: a lost scheduler is then one line, with the library's details in ``job.log``."""
+    handler = _AppendHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s", "%Y-%m-%dT%H:%M:%S"))
+    for logger in _dask_loggers():
+        logger.handlers, logger.propagate = [], True
+    top = logging.getLogger("distributed")
+    top.handlers, top.propagate = [handler], False
+
+
+def _dask_loggers() -> list[logging.Logger]:
+    """``distributed`` and its child loggers (dask's configuration gives some their own handlers)."""
+    import distributed  # noqa: F401 - configures its loggers on import
+
+    names = [n for n in logging.root.manager.loggerDict if n == "distributed" or n.startswith("distributed.")]
+    return [logging.getLogger(n) for n in names]
+
+
+class _AppendHandler(logging.Handler):
+    """Appends each record to a file, once its folder exists (records before that are dropped)."""
+
+    def __init__(self, path: Path):
+        super().__init__()
+        self.path = path
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self.path.parent.is_dir():
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(self.format(record) + "\n")
 
 
 def build(
@@ -378,13 +415,14 @@ def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *
         def on_attempt_failed(item: Item, error: str, attempt: int) -> None:
             log(f"item {item.index} ({item.vase_id}) attempt {attempt} failed: {error}")
 
-        if executor is None:
-            executor = EmbeddedExecutor(settings, root, workers=workers)
-        else:
-            stack.enter_context(_dask_logs_to(log))
         stopping = stack.enter_context(contextlib.ExitStack())
-        stopping.callback(executor.terminate)  # on any way out but success, the workers are stopped
         try:
+            if executor is None:
+                executor = EmbeddedExecutor(settings, root, workers=workers)
+            else:
+                stack.enter_context(_dask_logs_to(log))
+                stack.callback(executor.close)  # while its log still goes to job.log
+            stopping.callback(executor.terminate)  # on any way out but success, the workers are stopped
             report = run_items(pending, executor, retries=retries, on_done=on_done, on_failed=on_failed,
                                on_attempt_failed=on_attempt_failed, stall_seconds=stall_seconds)
         except FarmError as err:

@@ -291,7 +291,8 @@ class DaskExecutor:
             raise self._lost(err) from None
 
     def _lost(self, err: BaseException) -> FarmError:
-        return FarmError(f"lost the Dask scheduler at {self.address} ({type(err).__name__}: {err}); "
+        cause = (str(err).splitlines() or [""])[0].rstrip(":")
+        return FarmError(f"lost the Dask scheduler at {self.address} ({type(err).__name__}: {cause}); "
                          "restart it and its workers, then run the same command again to resume")
 
     def submit(self, item: Item):
@@ -312,9 +313,14 @@ class DaskExecutor:
         return set(done)
 
     def result(self, handle):
-        if handle.status == "cancelled" or self._client.status not in ("running", "connecting"):
-            raise self._lost(RuntimeError(f"the client is {self._client.status}"))
-        return handle.result()
+        """The item's result; a result lost with its worker is waited for while the cluster has workers."""
+        while True:
+            if handle.status == "cancelled" or self._client.status not in ("running", "connecting"):
+                raise self._lost(RuntimeError(f"the client is {self._client.status}"))
+            try:
+                return handle.result(timeout=POLL_SECONDS)
+            except TimeoutError:
+                self.check()
 
     def check(self) -> None:
         """Raise :class:`FarmError` once the cluster has had no worker for ``worker_timeout`` seconds."""

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from vaserender import io
-from vaserender.errors import JobError
+from vaserender.errors import JobError, UnsafeIdError
 from vaserender.core.genotype import Genotypes, sample
 from vaserender.data.job import Expansion, JobSpec, source_seed
 from vaserender.search.ga import EvolutionParams, evolve
@@ -22,6 +22,7 @@ def expand_sources(spec: JobSpec, *, base: Path) -> Expansion:
     parts: list[Genotypes] = []
     provenance = []
     seen: set[str] = set()
+    folded: dict[str, str] = {}  # ids by their case-folded form: two must not share a file
 
     def take(kind: str, gids: list[str], g: Genotypes, limit: int) -> int:
         taken = 0
@@ -31,6 +32,10 @@ def expand_sources(spec: JobSpec, *, base: Path) -> Expansion:
                 break
             if gid in seen:
                 continue
+            other = folded.setdefault(gid.casefold(), gid)
+            if other != gid:
+                raise UnsafeIdError(f"source {len(provenance)} ({kind}): vase id {gid!r} differs from {other!r} "
+                                    "only in case; they would share a file on a case-insensitive file system")
             seen.add(gid)
             ids.append(gid)
             sources.append(kind)
@@ -71,7 +76,7 @@ def expand_sources(spec: JobSpec, *, base: Path) -> Expansion:
                                f"different new vases, fewer than {src.count}")
         else:  # control or file
             path = Path(src.path) if Path(src.path).is_absolute() else base / src.path
-            gids, g = io.read_genotypes(path)
+            gids, g = io.read_genotypes(path, file_names=True)
             limit = src.count or len(g)
             entry.update(taken=take(src.kind, gids, g, limit), path=src.path)
         provenance.append(entry)

@@ -29,8 +29,17 @@ def dataset_files(root: Path) -> list[str]:
 
 
 def write_manifest(root: Path) -> None:
-    """``checksums.sha256``: the SHA-256 of every file of :func:`dataset_files`."""
-    lines = [f"{sha256_file(root / rel)}  {rel}\n" for rel in dataset_files(root)]
+    """``checksums.sha256``: the SHA-256 of every file of :func:`dataset_files`.
+
+    The manifest marks a finished dataset, so every file it lists (and every folder
+    holding one) is flushed to the disk before it is written.
+    """
+    files = dataset_files(root)
+    for rel in files:
+        io.fsync_file(root / rel)
+    for folder in sorted({(root / rel).parent for rel in files} | {root}):
+        io.fsync_dir(folder)
+    lines = [f"{sha256_file(root / rel)}  {rel}\n" for rel in files]
     io.write_text(root / MANIFEST, "".join(lines))
 
 
@@ -38,7 +47,11 @@ def check_manifest(root: Path) -> list[str]:
     """Files missing, changed or unlisted against the manifest."""
     problems: list[str] = []
     listed = {}
-    for number, line in enumerate((root / MANIFEST).read_text(encoding="utf-8").splitlines(), start=1):
+    try:
+        text = (root / MANIFEST).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        return [f"{MANIFEST}: not a UTF-8 text file"]
+    for number, line in enumerate(text.splitlines(), start=1):
         digest, _, rel = line.partition("  ")
         if len(digest) != 64 or not rel:
             problems.append(f"{MANIFEST}, line {number}: malformed")
@@ -84,7 +97,7 @@ def verify(root: Path) -> list[str]:
     formats = DEFAULT_FORMATS
     try:
         job = io.read_json(root / "job.json")
-        if "spec_hash" not in job or "spec" not in job:
+        if not isinstance(job, dict) or "spec_hash" not in job or "spec" not in job:
             problems.append("job.json: lacks spec or spec_hash")
         else:
             formats = spec_from_record(job["spec"]).formats
@@ -99,5 +112,13 @@ def verify(root: Path) -> list[str]:
         return problems + [f"tables unreadable ({err})"]
     problems += check_images(root, tables)
     for f in chosen(formats):
-        problems += f.check(root, tables)
+        try:
+            problems += f.check(root, tables)
+        except Exception as err:  # noqa: BLE001 - a corrupt file of any format is a problem to report
+            problems.append(f"{f.name} files unreadable ({_one_line(err)})")
     return problems
+
+
+def _one_line(err: Exception) -> str:
+    text = str(err).splitlines()[0] if str(err) else type(err).__name__
+    return text if len(text) <= 300 else text[:300] + "..."

@@ -76,7 +76,7 @@ def test_sample_measure_evolve_round_trip(tmp_path):
     [
         ('{"x": [0,0,0,0,0], "breaks": [0,0,0]}\nnot json\n', "line 2: not valid JSON"),
         ('{"x": [0,0,0,0,0], "breaks": [0,0,0]}\n\n{"x": [0,0,0,0], "breaks": [0,0,0]}\n', "line 3: field 'x'"),
-        ('{"x": [0,0,NaN,0,0], "breaks": [0,0,0]}\n', "line 1: not valid JSON (NaN is not a number"),
+        ('{"x": [0,0,NaN,0,0], "breaks": [0,0,0]}\n', "line 1: field 'x[2]' = NaN is not a number"),
         ('{"x": [0,0,0,0,0], "breaks": [0,60,0]}\n', "line 1: field 'breaks[1]' = 60 is out of range"),
         ('{"x": [0,0,0,0,0], "breaks": [0,0,0], "id": "a"}\n{"x": [1,0,0,0,0], "breaks": [0,0,0], "id": "a"}\n', "line 2: field 'id' 'a' repeats line 1"),
         ('[1, 2]\n', "line 1: expected a JSON object"),

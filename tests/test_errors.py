@@ -229,8 +229,8 @@ def test_verify_reports_a_corrupt_metadata_file(tmp_path):
     root = tmp_path / "ds"
     build(load_spec(None, {"quality": "draft", "size": 32, "sources": [{"kind": "random", "count": 2}]}, base=tmp_path),
           root, base=tmp_path, renderer="farm_doubles:silhouette_renderer", progress=False)
-    meta = next(root.glob("*/metadata.jsonl"))
-    meta.write_bytes(b'{"file_name": \xff\xfe not json\n')
+    meta = next(root.glob("*/metadata.parquet"))
+    meta.write_bytes(b'PAR1 \xff\xfe not a parquet file')
     res = invoke("dataset", "verify", root)
     assert_clean(res, 1, "problems")
     assert "checksum mismatch" in res.output and "imagefolder" in res.output

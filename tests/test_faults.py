@@ -288,6 +288,56 @@ def test_sigterm_and_sighup_stop_the_workers_and_resume(tmp_path, sig, code):
     assert verify(folder) == []
 
 
+def children(pid: int) -> list[tuple[int, str]]:
+    """The live child processes of ``pid`` as (pid, start time), read from /proc."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append((int(stat.parent.name), fields[19]))
+    return found
+
+
+def alive(process: tuple[int, str]) -> bool:
+    """Whether the process (pid, start time) still runs: not gone, not a zombie, not a reused pid."""
+    try:
+        fields = Path(f"/proc/{process[0]}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return False
+    return fields[0] != "Z" and fields[19] == process[1]
+
+
+def dataset_bytes(folder: Path) -> dict[str, bytes]:
+    listed = [line.split("  ", 1)[1] for line in (folder / "checksums.sha256").read_text().splitlines()]
+    return {rel: (folder / rel).read_bytes() for rel in [*listed, "checksums.sha256"]}
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_workers_die_with_a_driver_killed_on_its_own_and_the_resume_is_identical(tmp_path):
+    folder = tmp_path / "ds"
+    proc = start_build(folder, 6, VASERENDER_TEST_SLOW="5")  # an item takes 10 s: a worker would outlive the check
+    wait_for_items(folder, 1, proc)
+    workers = [child for child in children(proc.pid) if b"spawn_main" in Path(f"/proc/{child[0]}/cmdline").read_bytes()]
+    assert workers, children(proc.pid)
+    os.kill(proc.pid, signal.SIGKILL)  # the driver alone: no handler runs, nobody tells the worker
+    proc.wait(timeout=30)  # (not its pipes: a surviving worker holds them)
+    proc.stdout.close(), proc.stderr.close()
+    deadline = time.time() + 3
+    while any(map(alive, workers)) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not [w for w in workers if alive(w)]  # no worker left rendering into the folder
+    assert len(list((folder / "items").glob("*.json"))) < 6  # really stopped mid-job
+    for out in (folder, tmp_path / "clean"):  # the resume, then a clean build
+        run = subprocess.run([sys.executable, "-c", BUILD_SCRIPT, str(out), "6"], env=env(), capture_output=True,
+                             text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+    assert dataset_bytes(folder) == dataset_bytes(tmp_path / "clean")
+    assert verify(folder) == []
+
+
 # ----------------------------------------------------------------- Dask
 
 

@@ -14,10 +14,14 @@ fresh workers die before they are ready, a Dask cluster left without workers for
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import json
 import os
 import re
+import signal
+import sys
+import threading
 import time
 import traceback
 from collections import deque
@@ -160,8 +164,40 @@ class Executor(Protocol):
 _process_worker: Worker | None = None  # one per worker process, set by the pool initializer
 
 
-def _init_process(settings: RenderSettings) -> None:
+#: Linux's prctl option that sends the calling process a signal when its parent dies.
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent: int, *, poll_seconds: float = 1.0) -> None:
+    """End this process with SIGTERM once its parent (pid ``parent``) is gone, SIGKILL included.
+
+    On Linux the kernel sends the signal (``prctl(PR_SET_PDEATHSIG)``; it fires when the
+    parent's *thread* that started this process ends, and the pool's workers are started
+    by the thread that runs the build). Elsewhere a daemon thread looks at ``os.getppid()``
+    every ``poll_seconds``.
+    """
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os.kill(os.getpid(), signal.SIGTERM)
+    if armed:
+        return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_seconds)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="vaserender-parent-watch", daemon=True).start()
+
+
+def _init_process(settings: RenderSettings, driver: int) -> None:
     global _process_worker
+    die_with_parent(driver)
     _process_worker = Worker(settings)
 
 
@@ -192,7 +228,7 @@ class EmbeddedExecutor:
         try:
             pool = ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=self._context, initializer=_init_process,
-                initargs=(self.settings,),
+                initargs=(self.settings, os.getpid()),
             )
             ready = pool.submit(_process_ready)
             ready.result()

@@ -28,7 +28,7 @@ def survey() -> None:
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True, help="Kit folder (replaced whole on success).")
 @click.option("--print", "print_kit", is_flag=True, help="Write the print kit (A4 PDF, answer sheet).")
 @click.option("--web", "web_kit", is_flag=True, help="Write the static web survey.")
-@click.option("--trials", type=click.IntRange(1), help="Scored trials (default: one per item, so each is shown 4 times).")
+@click.option("--trials", type=click.IntRange(1, 1_000_000), help="Scored trials (default: one per item, so each is shown 4 times).")
 @click.option("--attention", type=click.IntRange(0, 20), default=2, show_default=True, help="Instructed-response attention checks.")
 @click.option("--web-design", type=click.Choice(["adaptive", "balanced"]), default="adaptive", show_default=True,
               help="Web trials: SPEC §8's adaptive protocol, or the kit's balanced design.")

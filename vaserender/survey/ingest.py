@@ -190,7 +190,7 @@ def read_responses(paths: Sequence[Path], *, kit: Mapping[str, Any]) -> Response
                                 f"{'screens' if kind == 'web' else 'trials'} in the files ({len(missing)} missing: "
                                 f"{_ranges(missing)})")
     if not out.choices:
-        raise InputError("the response files hold no answered trials")
+        raise InputError(f"the response files ({', '.join(str(Path(p)) for p in paths)}) hold no answered trials")
     return out
 
 

@@ -385,7 +385,7 @@ def run_case(case: Case, folder: Path, world: Path, *, pythonpath: Path | None =
     if case.read_only or pythonpath is not None:
         prefix = NO_OVERRIDE if case.read_only and os.geteuid() == 0 else []
         env = {**os.environ, "PYTHONPATH": f"{pythonpath or WORKTREE}{os.pathsep}{WORKTREE / 'tests'}"}
-        proc = subprocess.run([*prefix, sys.executable, "-m", "vaserender.cli", *args], capture_output=True,
+        proc = subprocess.run([*prefix, sys.executable, "-c", "from vaserender.cli import main; main()", *args], capture_output=True,
                               text=True, env=env, timeout=600, errors="replace")
         code, output, raised = proc.returncode, proc.stdout + proc.stderr, False
     else:

@@ -1,15 +1,20 @@
-"""Fuzzed genotype files (JSONL, and CSV or binary where JSONL is expected): every command that
-reads one either succeeds or fails cleanly: exit 1 or 2, one message naming the file, no
+"""Fuzzed genotype files (JSONL, and CSV or binary where JSONL is expected) and survey answer
+files (CSV): every command that reads one either succeeds or fails cleanly: exit 1 or 2, one message naming the file, no
 traceback, and no partial output."""
 
 from __future__ import annotations
 
+import csv
+import io as io_module
 import json
+import shutil
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from survey_helpers import WEB_HEADER, build_dataset
 from vaserender import io
 from vaserender.cli import main
 from vaserender.errors import InputError
@@ -90,3 +95,56 @@ def test_dataset_build_refuses_any_bad_genotype_file_before_writing(tmp_path, co
     assert result.exit_code == 1
     check_clean(result, path, output)
 
+
+
+# ----------------------------------------------------------------- survey answers (CSV)
+
+
+@pytest.fixture(scope="module")
+def kit(tmp_path_factory) -> tuple[Path, dict]:
+    tmp = tmp_path_factory.mktemp("kit")
+    build_dataset(tmp, count=4)
+    assert CliRunner().invoke(main, ["survey", "kit", str(tmp / "ds"), "--trials", "6", "-o", str(tmp / "kit")]).exit_code == 0
+    return tmp / "kit", json.loads((tmp / "kit" / "kit.json").read_text())
+
+
+cells = st.one_of(st.text(max_size=12), st.sampled_from(["", "A", "E", "nan", "inf", "-1", "1" + "0" * 40, "1e400",
+                                                         "true", "P\0", "../p", '"', "a,b"]),
+                  numbers.map(str))
+
+
+@st.composite
+def answer_files(draw, kit: dict) -> bytes:
+    """A web answers CSV near a valid one: real rows with some cells, columns or bytes broken."""
+    ids = [it["image_id"] for it in kit["items"]]
+    header = list(WEB_HEADER)
+    if draw(st.booleans()):
+        header = draw(st.permutations(header)) if draw(st.booleans()) else header[:draw(st.integers(0, len(header)))]
+    rows = []
+    for trial in range(1, draw(st.integers(0, 4)) + 1):
+        shown = draw(st.permutations(ids))[:4]
+        good = {"participant": "P1", "kit_id": kit["kit_id"], "session_seed": "7", "design": "adaptive",
+                "design_education": "no", "trial": str(trial), "item_A": shown[0], "item_B": shown[1],
+                "item_C": shown[2], "item_D": shown[3], "chosen_position": "A", "chosen_id": shown[0],
+                "response_ms": "900", "attention_check": "", "attention_passed": ""}
+        row = [good.get(column, "") for column in header]
+        for _ in range(draw(st.integers(0, 2))):
+            if row:
+                row[draw(st.integers(0, len(row) - 1))] = draw(cells)
+        rows.append(row)
+    buffer = io_module.StringIO()
+    csv.writer(buffer).writerows([header, *rows])
+    text = buffer.getvalue().encode("utf-8", "surrogatepass")
+    return draw(st.sampled_from([text, b"\xef\xbb\xbf" + text, text[:len(text) // 2], text.replace(b",", b";")]))
+
+
+@FUZZ
+@given(data=st.data())
+def test_survey_ingest_reads_any_answers_file_cleanly(kit, tmp_path, data):
+    folder, record = kit
+    content = data.draw(st.one_of(answer_files(record), st.binary(max_size=80)))
+    path, output = tmp_path / "answers.csv", tmp_path / "results"
+    path.write_bytes(content)
+    shutil.rmtree(output, ignore_errors=True)
+    result = CliRunner().invoke(main, ["survey", "ingest", str(path), "--kit", str(folder), "-o", str(output)])
+    check_clean(result, path, output)

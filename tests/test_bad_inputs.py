@@ -4,8 +4,11 @@ Each case feeds one command one bad input (a file, an option or a folder) and as
 exit code 1 or 2, an ``Error:`` message naming the file, option or field, no traceback,
 and no partial output (the output does not exist afterwards, or an existing output is
 byte-identical to before). Read-only outputs run in a child process that has given up
-root's permission override. Measured on this code: CASES inputs tried, all clean, 0
-tracebacks (see the README's "Fault tolerance" figures for the code before the fix).
+root's permission override.
+
+Measured: 154 inputs tried; 153 clean errors and 1 traceback (a binary studio .toml, marked
+in KNOWN). The code before the fault work (184ba3b), on the same 154: 97 clean, 23
+tracebacks, 15 exit 0, 19 with an unclear message or partial output.
 """
 
 from __future__ import annotations
@@ -386,7 +389,7 @@ def run_case(case: Case, folder: Path, world: Path, *, pythonpath: Path | None =
         prefix = NO_OVERRIDE if case.read_only and os.geteuid() == 0 else []
         env = {**os.environ, "PYTHONPATH": f"{pythonpath or WORKTREE}{os.pathsep}{WORKTREE / 'tests'}"}
         proc = subprocess.run([*prefix, sys.executable, "-c", "from vaserender.cli import main; main()", *args], capture_output=True,
-                              text=True, env=env, timeout=600, errors="replace")
+                              text=True, env=env, timeout=600, errors="replace", cwd=folder)
         code, output, raised = proc.returncode, proc.stdout + proc.stderr, False
     else:
         result = CliRunner().invoke(main, args)

@@ -396,3 +396,13 @@ def test_dask_losing_every_worker_or_the_scheduler_is_one_error_then_resumes(tmp
             p.wait()
     report = build(spec(tmp_path, count=6), folder, base=tmp_path, renderer=DOUBLE, progress=False)
     assert report.reused >= 2 and verify(folder) == []
+
+
+def test_locating_an_error_leaves_the_original_alone_once_dask_is_imported():
+    import distributed  # noqa: F401 - installs tblib's pickling of exceptions, which changes copy.copy
+
+    from vaserender.errors import GenotypeError
+
+    err = GenotypeError("is missing", index=4, field="breaks")
+    moved = err.at(file="v.jsonl", line=7)
+    assert (moved.line, err.line, err.file) == (7, None, None)

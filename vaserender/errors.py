@@ -49,6 +49,7 @@ class InputError(VaserenderError):
     def at(self, *, file: str | os.PathLike | None = None, line: int | None = None) -> "InputError":
         """A copy of this error (same type and field) located in ``file`` at ``line``."""
         located = copy.copy(self)
+        located.__dict__ = dict(self.__dict__)  # tblib (imported with Dask) makes copy.copy share it
         if file is not None:
             located.file = Path(file)
         if line is not None:

@@ -6,8 +6,8 @@ and no partial output (the output does not exist afterwards, or an existing outp
 byte-identical to before). Read-only outputs run in a child process that has given up
 root's permission override.
 
-Measured: 154 inputs tried; 153 clean errors and 1 traceback (a binary studio .toml, marked
-in KNOWN). The code before the fault work (184ba3b), on the same 154: 97 clean, 23
+Measured: 154 inputs tried; 154 clean errors, no traceback (a case that still failed would be
+marked in KNOWN). The code before the fault work (184ba3b), on the same 154: 97 clean, 23
 tracebacks, 15 exit 0, 19 with an unclear message or partial output.
 """
 
@@ -448,7 +448,7 @@ def kit_rows(world: Path) -> list[list[str]]:
 
 CASE_NAMES = [case.name for case in all_cases(world_rows())]
 #: Cases still failing, in code changed elsewhere at the moment: name -> why.
-KNOWN = {"render-studio-binary-toml": "render/studio.py decodes a studio .toml without catching UnicodeDecodeError"}
+KNOWN: dict[str, str] = {}  # case name -> why it still fails (marked xfail, strict)
 
 
 @pytest.fixture(scope="module")

@@ -218,6 +218,8 @@ def _read_toml(path: Traversable) -> dict[str, Any]:
     try:
         with path.open("rb") as f:
             return tomllib.load(f)
+    except UnicodeDecodeError:
+        raise StudioError(f"{path}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as err:
         raise StudioError(f"{path}: not valid TOML ({err})") from None
     except OSError as err:

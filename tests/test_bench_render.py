@@ -40,15 +40,18 @@ def test_reference_noise_estimate_recovers_known_noise():
     assert np.allclose(ref.image, halves.mean(axis=0))
 
 
-def test_bench_render_reports_ratios_and_noise_free_psnr():
-    res = run("bench", "render", "--size", 16, "--vases", 3, "--references", 1, "--reference-spp", 128,
-              "--presets", "draft,standard", "--memory", "3,6", "--no-cache")
+def test_bench_render_reports_ratios_and_noise_free_psnr(tmp_path):
+    sheet = tmp_path / "sheet.png"
+    res = run("bench", "render", "--size", 24, "--vases", 3, "--references", 1, "--reference-spp", 128,
+              "--presets", "draft,standard", "--memory", "3,6", "--no-cache", "--studio", "catalogue,silhouette",
+              "--sheet", sheet, "--contrast", 2, "--contrast-size", 32)
     assert res.exit_code == 0, res.output
     report = json.loads(res.output[res.output.index("{"):])
-    assert len(report["reference"]["noise_psnr_db"]) == 1
-    ceiling = report["reference"]["noise_psnr_db"][0]
+    catalogue = report["studios"]["catalogue"]
+    assert len(catalogue["reference"]["noise_psnr_db"]) == 1
+    ceiling = catalogue["reference"]["noise_psnr_db"][0]
     for name in ("naive", "draft", "standard"):
-        entry = report["naive"] if name == "naive" else report["presets"][name]
+        entry = catalogue["naive"] if name == "naive" else catalogue["presets"][name]
         assert entry["s_per_image"] > 0 and len(entry["psnr_db"]) == 1
         # Against a noisy reference every measured PSNR is below the reference's own ceiling,
         # and taking the reference's noise out can only raise it.
@@ -56,9 +59,20 @@ def test_bench_render_reports_ratios_and_noise_free_psnr():
         # The noise-free PSNR is the measured error minus the reference's own noise.
         mse, noise = 10 ** (-entry["psnr_db"][0] / 10), 10 ** (-ceiling / 10)
         assert entry["psnr_noise_free_db"][0] == pytest.approx(-10 * np.log10(mse - noise), abs=0.1)
-    assert report["presets"]["standard"]["speedup_vs_naive"] == report["speedup_standard_vs_naive"]
-    assert report["targets"]["met"] is False  # measured at 16 px, the targets are for 512 px
+        assert 0.0 < entry["flip_mean"] <= entry["flip_p99"] <= 1.0
+        assert 0.0 <= entry["contrast"][0]["step_p10"] <= entry["contrast"][0]["step_median"] <= 1.0
+    assert catalogue["presets"]["standard"]["speedup_vs_naive"] > 0
+    assert "naive" not in report["studios"]["silhouette"]  # a flat studio has nothing to path-trace
+    assert {(row["studio"], row["preset"]) for row in report["summary"]} == {
+        (s, p) for s in ("catalogue", "silhouette") for p in ("draft", "standard")}
+    assert catalogue["contrast"]["vases"] == 2 and "contrast" not in report["studios"]["silhouette"]
+    assert report["targets"]["met"] is False  # measured at 24 px, the targets are for 512 px
     assert set(report["memory"]) >= {"rss_mb_after_3", "rss_mb_after_6", "growth_percent"}
+    from PIL import Image
+
+    # One row per studio's reference vase: the reference, then each preset and its FLIP map.
+    with Image.open(sheet) as im:
+        assert im.width > 5 * 24 and im.height > 2 * 24
 
 
 def test_bench_render_refuses_a_python_without_bpy(tmp_path):
@@ -112,3 +126,26 @@ def test_cycles_renders_the_same_studio_picture(tmp_path):
     # backdrop facing away would move the mean or the picture far more than this.
     assert np.allclose(cycles.mean(axis=(0, 1)), ours.mean(axis=(0, 1)), rtol=0.1)
     assert psnr(tone_mapped(cycles), tone_mapped(ours)) > 25.0
+
+
+def test_outline_step_is_the_local_luminance_step_across_the_silhouette():
+    from vaserender.bench.metrics import contrast_summary, outline_steps, srgb_luminance
+
+    yy, xx = np.mgrid[:96, :96]
+    mask = ((xx - 48) ** 2 + (yy - 48) ** 2 < 30 ** 2).astype(np.float32)
+    image = np.zeros((96, 96, 3))
+    image[mask > 0.5] = 0.8  # a grey vase
+    image[(mask < 0.5) & (xx < 48)] = 0.3  # the ground: a step of 0.5 on the left half
+    image[(mask < 0.5) & (xx >= 48)] = 0.7  # and of 0.1 on the right half
+    assert np.allclose(srgb_luminance(image), image[..., 0])  # grey: luminance is the value
+    steps = outline_steps(image, mask)
+    assert len(steps) > 150  # one per outline pixel of a 30 px disc
+    # Locally along the outline: the two halves keep their own steps (a global mean would not).
+    assert np.mean(np.isclose(steps, 0.5)) > 0.4 and np.mean(np.isclose(steps, 0.1)) > 0.4
+    summary = contrast_summary(steps)
+    assert summary["step_p10"] == pytest.approx(0.1, abs=1e-6)
+    # Only the bands a couple of pixels either side count: far-away pixels do not.
+    image[(mask < 0.5) & ((xx - 48) ** 2 + (yy - 48) ** 2 > 36 ** 2)] = 0.0
+    assert np.allclose(outline_steps(image, mask), steps)
+    # No outline, no step.
+    assert len(outline_steps(image, np.zeros((96, 96)))) == 0

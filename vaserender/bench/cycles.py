@@ -27,7 +27,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from vaserender.errors import ParameterError
-from vaserender.bench.metrics import Reference, psnr_db, reference_mse
+from vaserender.bench.metrics import Reference, flip_map, flip_summary, psnr_db, reference_mse
 from vaserender.core.genotype import Genotypes
 from vaserender.render.studio import Quality, Studio
 from vaserender.resources import cycles_worker
@@ -89,7 +89,7 @@ def check_studio(studio: Studio) -> None:
 def cycles_job(studio: Studio, genotypes: Genotypes, quality: Quality, *, size: int, threads: int,
                out_dir: Path, runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Write the meshes of ``genotypes`` and return the worker's job for ``runs``."""
-    from vaserender.render.mitsuba import camera_origin, cyclorama, vase_mesh
+    from vaserender.render.mitsuba import camera_origin, cyclorama, cyclorama_grade, vase_mesh
 
     check_studio(studio)
     arrays: dict[str, np.ndarray] = {}
@@ -100,6 +100,9 @@ def cycles_job(studio: Studio, genotypes: Genotypes, quality: Quality, *, size: 
         bd = studio.backdrop
         m = cyclorama(bd.distance, bd.radius, bd.extent, studio.camera.azimuth)
         arrays["backdrop_v"], arrays["backdrop_f"] = m.vertices, m.faces.astype(np.int32)
+        if bd.floor_colour is not None:
+            t = cyclorama_grade()[:, None]
+            arrays["backdrop_c"] = ((1.0 - t) * np.asarray(bd.floor_colour) + t * np.asarray(bd.colour)).astype(np.float32)
     np.savez(out_dir / "meshes.npz", **arrays)
     origin, target = camera_origin(studio)
     lights = []
@@ -156,7 +159,7 @@ def compare(
     reference_spp: int = 1024, runs: Sequence[tuple[str, int, bool, str]] = CYCLES_RUNS,
     max_bounces: int = 4,
 ) -> dict[str, Any]:
-    """Cycles' seconds per image and PSNR against its own reference, per run.
+    """Cycles' seconds per image, PSNR and ꟻLIP against its own reference, per run.
 
     The reference is two halves of ``reference_spp / 2`` samples with different seeds,
     so its own noise can be taken out as in the Mitsuba references.
@@ -188,6 +191,7 @@ def compare(
         for label, spp, oidn, dq in runs:
             seconds = result["runs"][label]["seconds"]
             mse = [reference_mse(image(label, i), refs[i]) for i in range(len(genotypes))]
+            flips = np.stack([flip_map(image(label, i), refs[i].image) for i in range(len(genotypes))])
             steady = seconds[1:] or seconds
             report["runs"][label] = {
                 "samples": spp, "denoise": f"OIDN {dq.lower()}" if oidn else "none",
@@ -195,6 +199,7 @@ def compare(
                 "s_per_image": round(float(np.mean(steady)), 4),
                 "psnr_mean_db": psnr_db(float(np.mean(mse))),
                 "psnr_noise_free_mean_db": psnr_db(float(np.mean([m - r.noise_mse for m, r in zip(mse, refs)]))),
+                **flip_summary(flips),
             }
     return report
 

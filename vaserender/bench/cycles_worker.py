@@ -52,10 +52,15 @@ def _material_emission(name, colour, strength):
     return mat
 
 
-def _material_diffuse(name, colour):
+def _material_diffuse(name, colour, attribute=None):
+    """A diffuse material of ``colour``, or of the mesh's colour ``attribute`` when given."""
     mat, nodes, links, out = _node_material(name)
     bsdf = nodes.new("ShaderNodeBsdfDiffuse")
     bsdf.inputs["Color"].default_value = (*colour, 1.0)
+    if attribute is not None:
+        attr = nodes.new("ShaderNodeAttribute")
+        attr.attribute_name = attribute
+        links.new(attr.outputs["Color"], bsdf.inputs["Color"])
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
     return mat
 
@@ -143,8 +148,14 @@ def build_scene(job, meshes):
         obj.visible_camera = False  # Mitsuba's hide_emitters
 
     if "backdrop_v" in meshes:
-        backdrop = _material_diffuse("backdrop", job["backdrop"]["colour"])
-        _object("backdrop", _mesh("backdrop", meshes["backdrop_v"], meshes["backdrop_f"], backdrop, True))
+        graded = "backdrop_c" in meshes  # per-vertex albedo: the floor-to-wall grade
+        backdrop = _material_diffuse("backdrop", job["backdrop"]["colour"], "grade" if graded else None)
+        me = _mesh("backdrop", meshes["backdrop_v"], meshes["backdrop_f"], backdrop, True)
+        if graded:
+            grade = me.color_attributes.new("grade", "FLOAT_COLOR", "POINT")
+            rgba = np.concatenate([meshes["backdrop_c"], np.ones((len(meshes["backdrop_c"]), 1))], axis=1)
+            grade.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).ravel())
+        _object("backdrop", me)
     m = job["material"]
     glaze = _material_glaze("glaze", m["colour"], m["roughness"], m["ior"])
     vase = _object("vase", _mesh("vase", np.zeros((3, 3), np.float32), np.array([[0, 1, 2]]), glaze, True))

@@ -10,8 +10,13 @@ Measured (never asserted by a test; ``vaserender bench render`` prints the JSON)
   :class:`~vaserender.render.mitsuba.Renderer`; the first image (kernel compilation) is
   reported apart;
 * the PSNR of each against a high-spp reference of the same scene (tone-mapped
-  images), on the first few vases; the reference is rendered in passes of
-  ``pass_spp`` with the independent sampler and path depth 6;
+  images), on the first few vases, and its mean and 99th-percentile ꟻLIP; the
+  reference is rendered in passes of ``pass_spp`` with the independent sampler and
+  path depth 6;
+* the figure-ground contrast of those images (the luminance step along the outline)
+  and, optionally, over many random viable vases (:func:`contrast_survey`);
+* a crop sheet: for each reference vase, the reference, each preset and its ꟻLIP
+  map side by side (:func:`crop_sheet`);
 * resident memory after N1 and after N2 consecutive renders;
 * optionally, candidate settings (sampler, spp, depth, denoiser) with their time and
   PSNR: how the presets were chosen.
@@ -32,10 +37,12 @@ import numpy as np
 
 from vaserender.errors import ParameterError
 from vaserender.bench import cycles
-from vaserender.bench.metrics import Reference, psnr_db, reference_mse
+from vaserender.bench.metrics import (Reference, contrast_summary, flip_map, flip_summary, outline_steps, psnr_db,
+                                      reference_mse)
+from vaserender.core.calibration import viable_sample
 from vaserender.core.genotype import Genotypes, sample
 from vaserender.render.pipeline import RenderFunction, Vase, job_vases, render_to_files, renderer_function
-from vaserender.render.studio import Quality, Studio, load_quality, load_studio
+from vaserender.render.studio import SURVEY_FLIP, SURVEY_PSNR_DB, Quality, Studio, load_quality, load_studio
 
 #: (label, overrides of the standard preset) tried when ``candidates`` is on.
 CANDIDATES: list[tuple[str, dict[str, Any]]] = [
@@ -121,8 +128,9 @@ def reference_image(
                         str(max_depth), f"{REFERENCE_SEGMENTS}x{REFERENCE_SUBDIVISIONS}", str(seed),
                         versions["mitsuba"], versions["drjit"], "halves" if studio.shaded else "halves-coverage"])
         cached = Path(cache_dir) / f"{key}.npy"
-        if cached.is_file():
-            return Reference(halves=np.load(cached))
+        cached_mask = cached.with_name(f"{key}-mask.npy")
+        if cached.is_file() and cached_mask.is_file():
+            return Reference(halves=np.load(cached), mask=np.load(cached_mask))
     passes = spp // pass_spp
     # aov_spp too: a flat studio's image is its coverage pass.
     quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
@@ -131,7 +139,10 @@ def reference_image(
     sums = np.zeros((2, size, size, 4), np.float64)
     with Renderer(studio, quality, size=size, threads=threads) as r:
         for p in range(passes):
-            rgba = r.render(genotypes, index, seed=seed + p).rgba.astype(np.float64)
+            image = r.render(genotypes, index, seed=seed + p, aovs=p == 0)
+            if p == 0:
+                mask = image.aovs["mask"]
+            rgba = image.rgba.astype(np.float64)
             # Laid over white (as tone_mapped sees it) before averaging: straight colours
             # of half-covered pixels do not average.
             a = rgba[..., 3:4]
@@ -139,10 +150,11 @@ def reference_image(
             sums[p % 2, ..., 3] += 1.0
     halves = (sums / np.array([(passes + 1) // 2, passes // 2])[:, None, None, None]).astype(np.float32)
     if cached is not None:
-        with atomic_path(cached) as tmp:
-            with open(tmp, "wb") as f:
-                np.save(f, halves)
-    return Reference(halves=halves)
+        for path, array in ((cached_mask, mask), (cached, halves)):
+            with atomic_path(path) as tmp:
+                with open(tmp, "wb") as f:
+                    np.save(f, array)
+    return Reference(halves=halves, mask=mask)
 
 
 def _summary(first: float, blocks: Sequence[tuple[float, int]]) -> dict[str, Any]:
@@ -171,6 +183,9 @@ class _Recipe:
         self.first = 0.0
         self.blocks: list[tuple[float, int]] = []
         self.mse: dict[int, float] = {}
+        self.flip: dict[int, np.ndarray] = {}
+        self.contrast: dict[int, dict[str, float]] = {}
+        self.images: dict[int, np.ndarray] = {}
 
     def warm_up(self, index: int) -> None:
         t = time.perf_counter()
@@ -184,8 +199,8 @@ class _Recipe:
         self.blocks.append((time.perf_counter() - t, len(indices)))
         self._score(images)
 
-    def _run(self, indices: Sequence[int]) -> dict[int, np.ndarray]:
-        """Render and write the upright images of ``indices``; the pixels of those with a reference."""
+    def _run(self, indices: Sequence[int]) -> dict[int, Any]:
+        """Render and write the upright images of ``indices``; the images of those with a reference."""
         kept = {}
         vases = [self._vases[i] for i in indices]
         for outcome in render_to_files(self._render, vases, self._out, orientations=("upright",)):
@@ -193,12 +208,19 @@ class _Recipe:
                 raise outcome.error
             i = outcome.vase.index
             if i in self._refs and i not in self.mse:
-                kept[i] = outcome.image.rgba
+                kept[i] = outcome.image
         return kept
 
-    def _score(self, images: dict[int, np.ndarray]) -> None:
-        for i, rgba in images.items():
-            self.mse[i] = reference_mse(rgba, self._refs[i])
+    def _score(self, images: dict[int, Any]) -> None:
+        from vaserender.render.mitsuba import tone_mapped
+
+        for i, image in images.items():
+            ref = self._refs[i]
+            self.mse[i] = reference_mse(image.rgba, ref)
+            self.flip[i] = flip_map(image.rgba, ref.image)
+            self.images[i] = image.rgba
+            # The outline of the reference's coverage: the vase's silhouette, whatever the recipe.
+            self.contrast[i] = contrast_summary(outline_steps(tone_mapped(image.rgba), ref.mask))
 
     def report(self, settings: dict[str, Any]) -> dict[str, Any]:
         """Timings, and PSNR against the references: as measured, and with the reference's
@@ -212,6 +234,10 @@ class _Recipe:
                "psnr_noise_free_db": corrected,
                "psnr_noise_free_mean_db": psnr_db(statistics.fmean(self.mse[i] - self._refs[i].noise_mse for i in done))
                if done else None}
+        if done:
+            out["flip"] = [flip_summary(self.flip[i]) for i in done]
+            out.update(flip_summary(np.stack([self.flip[i] for i in done])))
+            out["contrast"] = [self.contrast[i] for i in done]
         return out
 
 
@@ -252,13 +278,14 @@ def time_preset(
 def side_by_side(
     studio: Studio, qualities: Sequence[Quality], genotypes: Genotypes, *, size: int, threads: int | None,
     out_dir: Path, references: dict[int, Reference], naive: bool = True, seed: int = 0,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], dict[str, "_Recipe"]]:
     """Naive recipe and presets side by side in one run, each in blocks of vases.
 
     Vase ``i`` is rendered with the seed of item ``i`` of a job with ``seed``, in every recipe.
 
     Every recipe first renders vase 0 alone (its kernels compile: ``first_image_s``),
-    then vases 1.. in two rounds of blocks. Returns ``{"naive": {...}, "<preset>": {...}}``.
+    then vases 1.. in two rounds of blocks. Returns the reports ``{"naive": {...},
+    "<preset>": {...}}`` and the recipes (their images and ꟻLIP maps of the reference vases).
     """
     from vaserender.render.mitsuba import Renderer, check_backend
 
@@ -282,11 +309,105 @@ def side_by_side(
         for round_ in range(2):
             for name in names if round_ == 0 else names[::-1]:
                 recipes[name].block(range(1 + round_, len(genotypes), 2))
-        return {name: recipe.report(dict(NAIVE_SETTINGS) if name == "naive" else renderers[name].settings())
-                for name, recipe in recipes.items()}
+        reports = {name: recipe.report(dict(NAIVE_SETTINGS) if name == "naive" else renderers[name].settings())
+                   for name, recipe in recipes.items()}
+        return reports, recipes
     finally:
         for r in renderers.values():
             r.close()
+
+
+def contrast_survey(
+    studio: Studio, quality: Quality, *, vases: int = 200, size: int = 256, threads: int | None = 2,
+    seed: int = 0, band: int = 2,
+) -> dict[str, Any]:
+    """Figure-ground contrast over ``vases`` random viable vases (upright), one image each.
+
+    Per image: the median and the 10th percentile of the luminance step along the
+    outline (:func:`~vaserender.bench.metrics.outline_steps`, ``band`` pixels either
+    side). Returned: those per image, and over the images their minimum, 5th
+    percentile and median, with how many images reach ``median >= 0.15`` and
+    ``p10 >= 0.05`` (the survey-stimulus floor).
+    """
+    from vaserender.render.mitsuba import Renderer, tone_mapped
+
+    genotypes, _ = viable_sample(np.random.default_rng(seed), vases)
+    per_image = []
+    with Renderer(studio, quality, size=size, threads=threads) as r:
+        for i in range(len(genotypes)):
+            img = r.render(genotypes, i, seed=i, aovs=True)
+            per_image.append(contrast_summary(outline_steps(tone_mapped(img.rgba), img.aovs["mask"], band=band)))
+    med = np.array([c["step_median"] for c in per_image])
+    p10 = np.array([c["step_p10"] for c in per_image])
+
+    def spread(v: np.ndarray) -> dict[str, float]:
+        return {"min": round(float(v.min()), 4), "p5": round(float(np.percentile(v, 5)), 4),
+                "median": round(float(np.median(v)), 4)}
+
+    return {"studio": studio.name, "quality": quality.name, "size": size, "vases": len(per_image), "band_px": band,
+            "step_median": spread(med), "step_p10": spread(p10),
+            "images_meeting": int(np.sum((med >= 0.15) & (p10 >= 0.05))),
+            "per_image": per_image}
+
+
+def flip_colours(error: np.ndarray) -> np.ndarray:
+    """``(h, w, 3)`` uint8 of a ꟻLIP map in [0, 1]: black (no difference) through red and yellow to white."""
+    x = np.clip(np.asarray(error, np.float64), 0.0, 1.0)
+    stops = [0.0, 0.35, 0.7, 1.0]
+    channels = [np.interp(x, stops, v) for v in ([0, 0.9, 1, 1], [0, 0.1, 0.85, 1], [0, 0.05, 0.1, 1])]
+    return (np.stack(channels, axis=-1) * 255.0 + 0.5).astype(np.uint8)
+
+
+def crop_box(mask: np.ndarray, side: int) -> tuple[slice, slice]:
+    """A ``side``-pixel square around the centre of the vase's coverage ``mask``, inside the image."""
+    h, w = mask.shape
+    side = min(side, h, w)
+    ys, xs = np.nonzero(mask > 0.5)
+    cy, cx = (int(ys.mean()), int(xs.mean())) if len(ys) else (h // 2, w // 2)
+    y0 = min(max(cy - side // 2, 0), h - side)
+    x0 = min(max(cx - side // 2, 0), w - side)
+    return slice(y0, y0 + side), slice(x0, x0 + side)
+
+
+def crop_sheet(
+    rows: Sequence[tuple[str, Reference, Sequence[tuple[str, np.ndarray, np.ndarray]]]], path: Path, *,
+    crop: int = 192,
+) -> Path:
+    """Write a PNG a person can compare by eye: one row per reference vase.
+
+    ``rows``: ``(label, reference, [(preset, rgba, flip map), ...])``. Each row is the
+    reference's crop, then each preset's crop of the same place and its ꟻLIP map, at
+    1:1 pixels (``crop`` px squares around the vase) so noise and blotches show; a
+    strip above every tile names it. Returns ``path``.
+    """
+    from PIL import Image, ImageDraw
+
+    from vaserender.io import atomic_path
+    from vaserender.render.mitsuba import tone_mapped
+
+    label_h, gap = 14, 4
+    tiles_per_row = [1 + 2 * len(presets) for _, _, presets in rows]
+    side = min(crop, *(ref.halves.shape[1] for _, ref, _ in rows))
+    width = max(tiles_per_row) * (side + gap) + gap
+    height = len(rows) * (side + label_h + gap) + gap
+    sheet = Image.new("RGB", (width, height), (40, 40, 40))
+    draw = ImageDraw.Draw(sheet)
+    for r, (label, ref, presets) in enumerate(rows):
+        box = crop_box(ref.mask if ref.mask is not None else np.ones(ref.halves.shape[1:3]), side)
+        tiles = [(f"{label} reference", tone_mapped(ref.image)[box])]
+        for name, rgba, error in presets:
+            tiles.append((name, tone_mapped(rgba)[box]))
+            tiles.append((f"{name} FLIP {float(np.mean(error)):.3f}", flip_colours(error[box]) / 255.0))
+        y = gap + r * (side + label_h + gap)
+        for t, (text, pixels) in enumerate(tiles):
+            x = gap + t * (side + gap)
+            draw.text((x + 2, y + 1), text, fill=(230, 230, 230))
+            sheet.paste(Image.fromarray((np.clip(pixels, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)), (x, y + label_h))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        sheet.save(tmp, format="PNG")
+    return path
 
 
 def memory_growth(
@@ -310,81 +431,124 @@ def memory_growth(
 
 
 def run(
-    *, size: int = 512, studio: str = "catalogue", vases: int = 20, seed: int = 0,
+    *, size: int = 512, studios: Sequence[str] = ("catalogue",), vases: int = 20, seed: int = 0,
     references: int = 3, reference_spp: int = 4096, presets: Sequence[str] = ("draft", "standard", "fine", "final"),
     naive: bool = True, memory: Sequence[int] = (50, 500), memory_size: int | None = None,
     candidates: bool = False, threads: int | None = 2, cache_dir: Path | None = None,
+    sheet: Path | None = None, contrast_vases: int = 0, contrast_size: int = 256,
     blender: str | None = None, blender_size: int = 256, blender_vases: int = 3,
     blender_reference_spp: int = 1024, progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Run the benchmark and return its JSON-ready report.
+    """Run the benchmark on each of ``studios`` and return its JSON-ready report.
 
-    ``blender``: an interpreter with Blender's ``bpy``; adds Cycles, timed and scored on
-    ``blender_vases`` vases at ``blender_size``, next to our presets on the same vases
-    (:mod:`vaserender.bench.cycles`).
+    Per studio (``report["studios"][name]``): the naive recipe and the presets side by
+    side, their PSNR, ꟻLIP and contrast against the references, optionally the
+    contrast over ``contrast_vases`` random viable vases at ``contrast_size`` with the
+    standard preset, and the candidates. ``report["summary"]``: one row per studio and
+    preset with the figures that decide survey grade. ``sheet``: where the crop sheet
+    goes (one row per studio and reference vase). ``report["load"]``: the machine's
+    load average before and after (the timings are only as steady as the machine).
+
+    ``blender``: an interpreter with Blender's ``bpy``; adds Cycles on the first studio,
+    timed and scored on ``blender_vases`` vases at ``blender_size``, next to our presets
+    on the same vases (:mod:`vaserender.bench.cycles`).
     """
     from vaserender.render.mitsuba import check_backend
 
     say = progress or (lambda msg: None)
     versions = check_backend(threads)
-    the_studio = load_studio(studio)
     genotypes = sample(np.random.default_rng(seed), vases)
     report: dict[str, Any] = {
-        "studio": studio, "size": size, "vases": vases, "seed": seed, "threads": threads,
+        "size": size, "vases": vases, "seed": seed, "threads": threads,
         "reference": {"spp": reference_spp, "sampler": "independent", "max_depth": 6, "vases": references},
         "software": versions, "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        "load": {"before": [round(v, 2) for v in os.getloadavg()]},
+        "studios": {}, "summary": [],
     }
-    refs: dict[int, Reference] = {}
-    for i in range(min(references, vases)):
-        say(f"reference {i + 1}/{references} ({reference_spp} spp)")
-        t = time.perf_counter()
-        refs[i] = reference_image(the_studio, genotypes, i, size=size, spp=reference_spp, threads=threads,
-                                  cache_dir=cache_dir)
-        report["reference"].setdefault("seconds", []).append(round(time.perf_counter() - t, 1))
-        # The PSNR a noise-free image would score against this reference: the ceiling
-        # of every measured PSNR below.
-        report["reference"].setdefault("noise_psnr_db", []).append(psnr_db(refs[i].noise_mse))
-    with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
-        out_dir = Path(tmp)
-        say(f"naive recipe and presets {', '.join(presets)}, side by side in blocks")
-        timed = side_by_side(the_studio, [load_quality(name) for name in presets], genotypes, size=size,
-                             threads=threads, out_dir=out_dir, references=refs, naive=naive, seed=seed)
-        if naive:
-            report["naive"] = timed.pop("naive")
-        report["presets"] = timed
-        if candidates and refs:
-            base = load_quality("standard")
-            few = genotypes[: max(len(refs), 2)]
-            report["candidates"] = {}
-            for label, overrides in CANDIDATES:
-                say(f"candidate {label}")
-                q = dataclasses.replace(base, name="candidate", **overrides)
-                report["candidates"][label] = time_preset(the_studio, q, few, size=size, threads=threads,
-                                                          out_dir=out_dir, references=refs)
-    if naive:
-        for preset in report["presets"].values():
-            preset["speedup_vs_naive"] = round(report["naive"]["s_per_image"] / preset["s_per_image"], 2)
-            if preset["psnr_mean_db"] is not None:
-                preset["psnr_gain_vs_naive_db"] = round(preset["psnr_mean_db"] - report["naive"]["psnr_mean_db"], 2)
-    if naive and "standard" in report["presets"]:
-        std = report["presets"]["standard"]
-        report["speedup_standard_vs_naive"] = std["speedup_vs_naive"]
-        gain = std.get("psnr_gain_vs_naive_db")
+    sheet_rows = []
+    for studio in studios:
+        the_studio = load_studio(studio)
+        entry = report["studios"][studio] = {"reference": {"seconds": [], "noise_psnr_db": []}}
+        with_naive = naive and the_studio.shaded  # a flat studio has no light transport to compare
+        refs: dict[int, Reference] = {}
+        for i in range(min(references, vases)):
+            say(f"{studio}: reference {i + 1}/{references} ({reference_spp} spp)")
+            t = time.perf_counter()
+            refs[i] = reference_image(the_studio, genotypes, i, size=size, spp=reference_spp, threads=threads,
+                                      cache_dir=cache_dir)
+            entry["reference"]["seconds"].append(round(time.perf_counter() - t, 1))
+            # The PSNR a noise-free image would score against this reference: the ceiling
+            # of every measured PSNR below.
+            entry["reference"]["noise_psnr_db"].append(psnr_db(refs[i].noise_mse))
+        with tempfile.TemporaryDirectory(prefix="vaserender-bench-") as tmp:
+            out_dir = Path(tmp)
+            say(f"{studio}: naive recipe and presets {', '.join(presets)}, side by side in blocks")
+            timed, recipes = side_by_side(the_studio, [load_quality(name) for name in presets], genotypes,
+                                          size=size, threads=threads, out_dir=out_dir, references=refs,
+                                          naive=with_naive, seed=seed)
+            if with_naive:
+                entry["naive"] = timed.pop("naive")
+            entry["presets"] = timed
+            if candidates and refs:
+                base = load_quality("standard")
+                few = genotypes[: max(len(refs), 2)]
+                entry["candidates"] = {}
+                for label, overrides in CANDIDATES:
+                    say(f"{studio}: candidate {label}")
+                    q = dataclasses.replace(base, name="candidate", **overrides)
+                    entry["candidates"][label] = time_preset(the_studio, q, few, size=size, threads=threads,
+                                                             out_dir=out_dir, references=refs)
+        for i, ref in refs.items():
+            sheet_rows.append((f"{studio} {i}", ref, [(name, recipes[name].images[i], recipes[name].flip[i])
+                                                       for name in presets]))
+        if with_naive:
+            for preset in entry["presets"].values():
+                preset["speedup_vs_naive"] = round(entry["naive"]["s_per_image"] / preset["s_per_image"], 2)
+                if preset["psnr_mean_db"] is not None:
+                    preset["psnr_gain_vs_naive_db"] = round(preset["psnr_mean_db"] - entry["naive"]["psnr_mean_db"], 2)
+        if contrast_vases and the_studio.shaded:
+            say(f"{studio}: contrast over {contrast_vases} viable vases at {contrast_size} px")
+            survey = contrast_survey(the_studio, load_quality("standard"), vases=contrast_vases, size=contrast_size,
+                                     threads=threads, seed=seed)
+            survey.pop("per_image")
+            entry["contrast"] = survey
+        for name, preset in entry["presets"].items():
+            report["summary"].append(_summary_row(studio, name, preset, size))
+    if "catalogue" in report["studios"] and "standard" in report["studios"]["catalogue"]["presets"]:
+        std = report["studios"]["catalogue"]["presets"]["standard"]
         report["targets"] = {
             "at": "512 px, 2 cores", "measured_at": f"{size} px, {threads} threads",
-            "standard_s_per_image_at_most": 0.5, "speedup_at_least": 6.0,
-            "met": bool(size == 512 and std["s_per_image"] <= 0.5 and std["speedup_vs_naive"] >= 6.0
-                        and (gain is None or gain >= 0.0)),
+            "standard_s_per_image_at_most": 0.5, "psnr_noise_free_at_least_db": SURVEY_PSNR_DB,
+            "flip_mean_at_most": SURVEY_FLIP,
+            "met": bool(size == 512 and std["s_per_image"] <= 0.5
+                        and (std["psnr_noise_free_mean_db"] or 0.0) >= SURVEY_PSNR_DB
+                        and 0.0 <= std.get("flip_mean", 1.0) <= SURVEY_FLIP),
         }
+    if sheet is not None and sheet_rows:
+        report["sheet"] = str(crop_sheet(sheet_rows, sheet))
     if blender:
+        first = load_studio(studios[0])
         report["blender"] = _blender_side_by_side(
-            blender, the_studio, genotypes[:blender_vases], presets, size=blender_size, threads=threads or 2,
+            blender, first, genotypes[:blender_vases], presets, size=blender_size, threads=threads or 2,
             reference_spp=blender_reference_spp, cache_dir=cache_dir, say=say)
     if memory:
         say(f"memory: {max(memory)} consecutive renders")
-        report["memory"] = memory_growth(the_studio, load_quality("standard"), genotypes,
+        report["memory"] = memory_growth(load_studio(studios[0]), load_quality("standard"), genotypes,
                                          size=memory_size or size, threads=threads, checkpoints=memory)
+    report["load"]["after"] = [round(v, 2) for v in os.getloadavg()]
     return report
+
+
+def _summary_row(studio: str, preset: str, entry: dict[str, Any], size: int) -> dict[str, Any]:
+    """The figures of one preset in one studio that decide survey grade, flat."""
+    contrast = entry.get("contrast") or []
+    row = {"studio": studio, "preset": preset, "size": size, "s_per_image": entry["s_per_image"],
+           "psnr_noise_free_db": entry["psnr_noise_free_mean_db"], "flip_mean": entry.get("flip_mean"),
+           "flip_p99": entry.get("flip_p99")}
+    if contrast:
+        row["step_median_min"] = min(c["step_median"] for c in contrast)
+        row["step_p10_min"] = min(c["step_p10"] for c in contrast)
+    return row
 
 
 def _blender_side_by_side(
@@ -409,4 +573,6 @@ def _blender_side_by_side(
             "lead": cycles.lead(ours, theirs["runs"])}
 
 
-__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "check_reference_spp", "default_cache_dir", "side_by_side", "memory_growth", "reference_image", "rss_bytes", "run", "time_preset"]
+__all__ = ["CANDIDATES", "REFERENCE_SEGMENTS", "REFERENCE_SUBDIVISIONS", "check_reference_spp", "contrast_survey",
+           "crop_box", "crop_sheet", "default_cache_dir", "flip_colours", "side_by_side", "memory_growth",
+           "reference_image", "rss_bytes", "run", "time_preset"]

@@ -65,13 +65,15 @@ def render(file: Path, output: Path, studio: str, quality: str, size: int, exr: 
     from vaserender.io import read_genotypes, write_json
     from vaserender.render.mitsuba import MAX_SIZE, MIN_SIZE
     from vaserender.render.pipeline import job_vases
-    from vaserender.render.studio import load_quality, load_studio
+    from vaserender.render.studio import load_quality, load_studio, size_warning
 
     # Validate everything before rendering anything.
     if not MIN_SIZE <= size <= MAX_SIZE:
         raise UsageError(f"--size must be from {MIN_SIZE} to {MAX_SIZE} pixels, got {size}")
     the_studio = load_studio(studio)
     the_quality = load_quality(quality)
+    if (warning := size_warning(the_quality, size)) is not None:
+        click.echo(f"warning: {warning}", err=True)
     ids, genotypes = read_genotypes(file)
     vases = job_vases(ids, genotypes, job_seed=seed)
     _check_writable(output)

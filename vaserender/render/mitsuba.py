@@ -230,7 +230,8 @@ def cyclorama(distance: float, radius: float, extent: float, azimuth_deg: float,
 
     In the camera's frame the camera looks along +y; the floor runs from ``-extent``
     to ``distance``, a quarter circle of ``radius`` turns it up into a wall at
-    ``distance + radius`` that rises to ``extent``.
+    ``distance + radius`` that rises to ``extent``. See :func:`cyclorama_grade` for the
+    blend from floor to wall at each vertex.
     """
     a = np.linspace(-math.pi / 2, 0.0, steps)
     arc_y = distance + radius * np.cos(a)
@@ -258,6 +259,29 @@ def cyclorama(distance: float, radius: float, extent: float, azimuth_deg: float,
     v = v.reshape(-1, 3) @ rot.T
     nrm = nrm.reshape(-1, 3) @ rot.T
     return MeshArrays(vertices=v.astype(np.float32), normals=nrm.astype(np.float32), faces=faces.astype(np.uint32))
+
+
+def cyclorama_grade(steps: int = 48) -> np.ndarray:
+    """``(V,)`` per vertex of :func:`cyclorama`: 0 on the floor, rising smoothly along the
+    curve to 1 where the wall starts (a graded sweep from floor to wall albedo)."""
+    a = np.linspace(0.0, 1.0, steps)
+    t = np.concatenate([[0.0], a * a * (3.0 - 2.0 * a), [1.0]])
+    return np.repeat(t, 2).astype(np.float32)
+
+
+def emitter_weight(light: Any, target: np.ndarray) -> float:
+    """How much light a rectangle sends to ``target``: its luminance times the solid angle
+    it covers from there (its cosine included), the sampling weight of its emitter.
+
+    Mitsuba otherwise picks among emitters uniformly, so a weak rim light would get as
+    many shadow rays as the key.
+    """
+    pos, aim = np.asarray(light.position, float), np.asarray(light.target, float)
+    to_light = pos - target
+    d2 = float(to_light @ to_light)
+    facing = abs(float((aim - pos) @ -to_light)) / (np.linalg.norm(aim - pos) * math.sqrt(d2) + 1e-12)
+    lum = float(np.asarray(light.colour) @ np.array([0.2126, 0.7152, 0.0722]))
+    return lum * light.intensity * light.size[0] * light.size[1] * facing / max(d2, 1e-6)
 
 
 def camera_origin(studio: Studio) -> tuple[np.ndarray, np.ndarray]:
@@ -339,16 +363,34 @@ def _placeholder_mesh(mi: Any, name: str, bsdf: dict[str, Any]) -> Any:
     return mesh
 
 
-def _mesh_object(mi: Any, name: str, arrays: MeshArrays, bsdf: dict[str, Any]) -> Any:
+def _mesh_object(mi: Any, name: str, arrays: MeshArrays, bsdf: dict[str, Any],
+                 colours: np.ndarray | None = None) -> Any:
+    """A mesh with ``bsdf``; ``colours`` ``(V, 3)`` become its ``vertex_color`` attribute."""
     props = mi.Properties()
     props["bsdf"] = mi.load_dict(bsdf)
     mesh = mi.Mesh(name, len(arrays.vertices), len(arrays.faces), props=props, has_vertex_normals=True)
+    if colours is not None:
+        mesh.add_attribute("vertex_color", 3, np.ascontiguousarray(colours, np.float32).ravel().tolist())
     params = mi.traverse(mesh)
     params["vertex_positions"] = mi.Float(arrays.vertices.ravel())
     params["vertex_normals"] = mi.Float(arrays.normals.ravel())
     params["faces"] = mi.UInt(arrays.faces.ravel())
     params.update()
     return mesh
+
+
+def _backdrop_mesh(mi: Any, studio: Studio) -> Any:
+    """The cyclorama, one albedo or graded from ``floor_colour`` to ``colour``."""
+    bd = studio.backdrop
+    arrays = cyclorama(bd.distance, bd.radius, bd.extent, studio.camera.azimuth)
+    if bd.floor_colour is None:
+        return _mesh_object(mi, "backdrop", arrays,
+                            {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _rgb(bd.colour)}})
+    t = cyclorama_grade()[:, None]
+    colours = (1.0 - t) * np.asarray(bd.floor_colour) + t * np.asarray(bd.colour)
+    bsdf = {"type": "twosided", "bsdf": {"type": "diffuse",
+                                         "reflectance": {"type": "mesh_attribute", "name": "vertex_color"}}}
+    return _mesh_object(mi, "backdrop", arrays, bsdf, colours)
 
 
 def beauty_scene_dict(
@@ -362,11 +404,8 @@ def beauty_scene_dict(
         "vase": vase,
     }
     if studio.backdrop.type == "cyclorama":
-        bd = studio.backdrop
-        scene["backdrop"] = _mesh_object(
-            mi, "backdrop", cyclorama(bd.distance, bd.radius, bd.extent, studio.camera.azimuth),
-            {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _rgb(bd.colour)}},
-        )
+        scene["backdrop"] = _backdrop_mesh(mi, studio)
+    _, aim = camera_origin(studio)
     for i, light in enumerate(studio.lights):
         w, h = light.size
         to_world = mi.ScalarTransform4f().look_at(
@@ -377,10 +416,13 @@ def beauty_scene_dict(
         scene[f"light_{i}"] = mi.load_dict({
             "type": "rectangle",
             "to_world": to_world,
-            "emitter": {"type": "area", "radiance": _rgb(light.colour, light.intensity)},
+            "emitter": {"type": "area", "radiance": _rgb(light.colour, light.intensity),
+                        "sampling_weight": emitter_weight(light, aim)},
         })
     if studio.ambient > 0:
-        scene["ambient"] = {"type": "constant", "radiance": _rgb((1.0, 1.0, 1.0), studio.ambient)}
+        # Its irradiance on an upward-facing surface, in the units of emitter_weight.
+        scene["ambient"] = {"type": "constant", "radiance": _rgb((1.0, 1.0, 1.0), studio.ambient),
+                            "sampling_weight": math.pi * studio.ambient}
     return scene
 
 
@@ -406,6 +448,9 @@ class _Denoiser:
     """Intel Open Image Denoise on the CPU, with albedo and normal guides; one filter reused."""
 
     def __init__(self, quality: str, threads: int, guides: bool = True):
+        """``guides``: albedo and normal guides, which come from a primary-ray pass of
+        several samples per pixel and are noise-free: OIDN is told so (``cleanAux``)
+        and keeps the edges and highlights they show instead of smoothing them."""
         import pyoidn
 
         self.guides = guides
@@ -415,6 +460,7 @@ class _Denoiser:
         self.device.commit()
         self.filter = pyoidn.Filter(self.device, pyoidn.OIDN_FILTER_TYPE_RT)
         self.filter.set_bool("hdr", True)
+        self.filter.set_bool("cleanAux", bool(guides))
         # A fixed input scale: OIDN's automatic exposure is a parallel reduction whose
         # result changes with thread timing, which made pixels differ between runs.
         self.filter.set_float("inputScale", 1.0)

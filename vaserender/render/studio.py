@@ -87,10 +87,15 @@ class Material:
 @dataclass(frozen=True, kw_only=True)
 class Backdrop:
     """``cyclorama`` is geometry (floor curving up into a wall behind the vase);
-    ``plain`` is a colour composited behind the vase."""
+    ``plain`` is a colour composited behind the vase.
+
+    A cyclorama with a ``floor_colour`` is graded: the floor has that albedo, the
+    curve blends it into ``colour``, the albedo of the wall (None: one colour).
+    """
 
     type: str = "plain"
     colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    floor_colour: tuple[float, float, float] | None = None
     distance: float = 6.0
     radius: float = 6.0
     extent: float = 60.0
@@ -119,6 +124,8 @@ class Studio:
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out.pop("source")
+        if out["backdrop"]["floor_colour"] is None:  # an ungraded backdrop keeps its digest
+            out["backdrop"].pop("floor_colour")
         return out
 
     def digest(self) -> str:
@@ -141,7 +148,11 @@ class Quality:
         aov_spp: samples per pixel of the separate pass for the mask and the AOVs.
         segments, subdivisions: mesh resolution (around the axis; per profile interval).
         psnr_target: the PSNR (dB) against a 4096-spp reference the preset must reach.
-        psnr_measured: the PSNR the preset reached when it was chosen (0 if never measured).
+        psnr_measured: the noise-free PSNR the preset reached at 512 px when it was
+            chosen (0 if never measured).
+        flip_measured: its mean ꟻLIP against the reference at 512 px (0 if never measured).
+        min_size: the smallest image side (px) at which the preset stays clean; below
+            it the denoiser has too few pixels and the picture dissolves into blotches.
     """
 
     name: str
@@ -155,9 +166,51 @@ class Quality:
     subdivisions: int = 8
     psnr_target: float = 0.0
     psnr_measured: float = 0.0
+    flip_measured: float = 0.0
+    min_size: int = 8
 
     def settings(self) -> dict[str, Any]:
         return asdict(self)
+
+
+#: Survey grade: the noise-free PSNR (dB) and the mean ꟻLIP a preset must reach at 512 px.
+SURVEY_PSNR_DB = 47.0
+SURVEY_FLIP = 0.03
+
+
+def survey_grade(quality: str | Quality | Mapping[str, Any], size: int) -> tuple[bool, str]:
+    """Whether images of ``quality`` at ``size`` px are fit for a survey, and why (not).
+
+    ``quality``: a preset name, a :class:`Quality`, or its settings as recorded in an
+    image's or a dataset's metadata (:meth:`Quality.settings`). Survey grade is the
+    preset's measured noise-free PSNR of at least :data:`SURVEY_PSNR_DB` and mean ꟻLIP
+    of at most :data:`SURVEY_FLIP`, at a size no smaller than its ``min_size``.
+    Settings recorded before ꟻLIP was measured are not survey grade.
+    """
+    if isinstance(quality, str):
+        quality = load_quality(quality)
+    s = quality.settings() if isinstance(quality, Quality) else dict(quality)
+    name = s.get("name", "the preset")
+    psnr, flip = float(s.get("psnr_measured", 0.0)), float(s.get("flip_measured", 0.0))
+    if psnr < SURVEY_PSNR_DB:
+        return False, f"quality {name} was measured at {psnr:g} dB, below the survey grade of {SURVEY_PSNR_DB:g} dB"
+    if not 0.0 < flip <= SURVEY_FLIP:
+        what = "no ꟻLIP measured" if flip <= 0.0 else f"a mean ꟻLIP of {flip:g}"
+        return False, f"quality {name} has {what}; survey grade needs at most {SURVEY_FLIP:g}"
+    warning = size_warning(s, size)
+    if warning:
+        return False, warning
+    return True, f"quality {name} at {size} px is survey grade ({psnr:g} dB, ꟻLIP {flip:g})"
+
+
+def size_warning(quality: Quality | Mapping[str, Any], size: int) -> str | None:
+    """A warning when ``size`` px is too small for ``quality`` to stay clean, else None."""
+    s = quality.settings() if isinstance(quality, Quality) else dict(quality)
+    low = int(s.get("min_size", 8))
+    if size < low:
+        return (f"quality {s.get('name', '')} at {size} px dissolves into blotches (the denoiser has too "
+                f"few pixels); it stays clean from {low} px: use a larger size or a finer preset")
+    return None
 
 
 # --------------------------------------------------------------------------- loading
@@ -323,6 +376,7 @@ def parse_studio(data: Mapping[str, Any], *, name: str, source: str = "<studio>"
     backdrop = Backdrop(
         type=bd.choice("type", BACKDROPS),
         colour=bd.vector("colour", 3, (1.0, 1.0, 1.0), colour=True),
+        floor_colour=bd.vector("floor_colour", 3, None, colour=True) if "floor_colour" in bd.data else None,
         distance=bd.number("distance", 6.0, positive=True),
         radius=bd.number("radius", 6.0, positive=True),
         extent=bd.number("extent", 60.0, positive=True),
@@ -367,6 +421,8 @@ def parse_studio(data: Mapping[str, Any], *, name: str, source: str = "<studio>"
     top.finish()
     if studio.shaded and not lights and ambient == 0.0:
         raise StudioError(f"{source}: key 'lights' is empty and there is no ambient light")
+    if studio.backdrop.floor_colour is not None and studio.backdrop.type != "cyclorama":
+        raise StudioError(f"{source}: key 'backdrop.floor_colour' needs a cyclorama backdrop")
     if studio.backdrop.type == "cyclorama" and studio.alpha == "object":
         raise StudioError(f"{source}: key 'alpha' = 'object' needs a plain backdrop, not a cyclorama")
     return studio
@@ -400,6 +456,8 @@ def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
             subdivisions=r.integer("subdivisions", 8, low=1, high=64),
             psnr_target=r.number("psnr_target", 0.0, low=0.0, high=200.0),
             psnr_measured=r.number("psnr_measured", 0.0, low=0.0, high=200.0),
+            flip_measured=r.number("flip_measured", 0.0, low=0.0, high=1.0),
+            min_size=r.integer("min_size", 8, low=1, high=1 << 16),
         )
         r.finish()
         if out[name].sampler == "orthogonal":
@@ -442,4 +500,8 @@ __all__ = [
     "load_studio",
     "parse_studio",
     "scenes_dirs",
+    "size_warning",
+    "survey_grade",
+    "SURVEY_FLIP",
+    "SURVEY_PSNR_DB",
 ]

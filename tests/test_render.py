@@ -409,3 +409,91 @@ def test_render_command_refuses_an_id_that_is_not_a_file_name(tmp_path, vases):
     result = CliRunner().invoke(main, ["render", str(bad), "-o", str(out), "--quality", "draft", "--size", "16"])
     assert result.exit_code == 1 and "'../outside' cannot name a file" in result.output
     assert not out.exists() and not (tmp_path / "outside_upright.png").exists()
+
+
+# --------------------------------------------------------------------------- survey grade, clean sizes
+
+
+def test_survey_grade_needs_measured_psnr_flip_and_size():
+    from vaserender.render.studio import Quality, size_warning, survey_grade
+
+    good = Quality(name="good", psnr_measured=48.0, flip_measured=0.025, min_size=128)
+    assert survey_grade(good, 512)[0] is True
+    ok, reason = survey_grade(good, 64)
+    assert not ok and "128 px" in reason and "blotches" in reason
+    assert not survey_grade(dataclasses.replace(good, psnr_measured=44.0), 512)[0]
+    assert not survey_grade(dataclasses.replace(good, flip_measured=0.04), 512)[0]
+    ok, reason = survey_grade(dataclasses.replace(good, flip_measured=0.0), 512)
+    assert not ok and "no ꟻLIP measured" in reason
+    # The settings as recorded in an image's metadata decide the same way; older ones lack ꟻLIP.
+    assert survey_grade(good.settings(), 512)[0] is True
+    old = {k: v for k, v in good.settings().items() if k not in ("flip_measured", "min_size")}
+    assert survey_grade(old, 512)[0] is False
+    # Shipped presets by name; a flat studio is never denoised, so no size is too small for it.
+    assert survey_grade("final", 512)[0] is True
+    draft = load_quality("draft")
+    assert size_warning(draft, draft.min_size) is None and size_warning(draft, draft.min_size - 1)
+    assert size_warning(draft, 16, load_studio("silhouette")) is None
+
+
+def test_render_command_warns_below_the_clean_size(tmp_path, vase_file):
+    args = ["render", str(vase_file), "-o", str(tmp_path / "im"), "--size", "24", "--quality", "draft",
+            "--orientations", "upright"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "warning: quality draft at 24 px dissolves" in result.output
+    result = CliRunner().invoke(main, args + ["--studio", "silhouette"])
+    assert result.exit_code == 0 and "warning" not in result.output
+
+
+def test_graded_backdrop_is_a_cyclorama_setting(tmp_path):
+    catalogue = load_studio("catalogue")
+    assert catalogue.backdrop.floor_colour is not None
+    assert "floor_colour" not in load_studio("thesis").to_dict()["backdrop"]  # ungraded: digest unchanged
+    text = (SCENES / "thesis.toml").read_text().replace("[backdrop]", "[backdrop]\nfloor_colour = [0.1, 0.1, 0.1]")
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(StudioError, match="floor_colour' needs a cyclorama"):
+        load_studio(tmp_path / "bad.toml")
+
+
+def test_emitters_are_weighted_by_the_light_they_send_to_the_vase():
+    from vaserender.render.mitsuba import emitter_weight
+    from vaserender.render.studio import Light
+
+    target = np.array([0.0, 0.0, 2.0])
+    near = Light(name="a", position=(0.0, -5.0, 2.0), target=(0.0, 0.0, 2.0), size=(1.0, 1.0), intensity=2.0)
+    far = dataclasses.replace(near, position=(0.0, -10.0, 2.0))
+    assert emitter_weight(far, target) == pytest.approx(emitter_weight(near, target) / 4)
+    assert emitter_weight(dataclasses.replace(near, intensity=6.0), target) == pytest.approx(
+        3 * emitter_weight(near, target))
+    # Turned 60 degrees away from the vase, a rectangle covers half the solid angle.
+    turned = dataclasses.replace(near, target=(5.0 * np.sin(np.radians(60)), -5.0 + 5.0 * np.cos(np.radians(60)), 2.0))
+    assert emitter_weight(turned, target) == pytest.approx(emitter_weight(near, target) / 2)
+    key, fill, rim = (emitter_weight(light, target) for light in load_studio("catalogue").lights)
+    assert key > fill and key > rim
+
+
+def test_denoised_standard_is_not_blotchy():
+    """The standard preset at 128 px against a stored converged picture (ꟻLIP): the old
+    recipe (one independent sample per pixel under the denoiser) left a mottled glaze
+    and ragged edges, 0.074-0.079 here; today's standard scores about 0.049."""
+    from PIL import Image
+
+    from vaserender.bench.metrics import flip_map
+    from vaserender.cli import render_refs
+    from vaserender.render.mitsuba import Renderer
+
+    srgb = np.asarray(Image.open(render_refs.DENOISE_FILE), np.float64) / 255.0
+    linear = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
+    reference = np.concatenate([linear, np.ones_like(linear[..., :1])], axis=-1)
+    studio, index, size, _, preset, seed = render_refs.DENOISE_CASE
+    vases = render_refs.case_genotypes()
+    standard = load_quality(preset)
+    old = dataclasses.replace(standard, sampler="independent", spp=1)
+
+    def flip(quality):
+        with Renderer(load_studio(studio), quality, size=size, threads=2) as r:
+            return float(flip_map(r.render(vases, index, seed=seed).rgba, reference).mean())
+
+    bound = 0.06
+    assert flip(standard) < bound < flip(old)

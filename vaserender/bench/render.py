@@ -134,7 +134,7 @@ def reference_image(
     passes = spp // pass_spp
     # aov_spp too: a flat studio's image is its coverage pass.
     quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
-                                  spp=pass_spp, aov_spp=pass_spp, denoise="none", max_depth=max_depth,
+                                  spp=pass_spp, aov_spp=pass_spp, denoise="none", max_depth=max_depth, rr_depth=5,
                                   segments=REFERENCE_SEGMENTS, subdivisions=REFERENCE_SUBDIVISIONS)
     sums = np.zeros((2, size, size, 4), np.float64)
     with Renderer(studio, quality, size=size, threads=threads) as r:

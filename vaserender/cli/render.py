@@ -72,7 +72,7 @@ def render(file: Path, output: Path, studio: str, quality: str, size: int, exr: 
         raise UsageError(f"--size must be from {MIN_SIZE} to {MAX_SIZE} pixels, got {size}")
     the_studio = load_studio(studio)
     the_quality = load_quality(quality)
-    if (warning := size_warning(the_quality, size)) is not None:
+    if (warning := size_warning(the_quality, size, the_studio)) is not None:
         click.echo(f"warning: {warning}", err=True)
     ids, genotypes = read_genotypes(file)
     vases = job_vases(ids, genotypes, job_seed=seed)

@@ -4,6 +4,7 @@ Regenerate them (after a deliberate change of a studio, preset or the renderer) 
 
     .venv/bin/python -m vaserender.cli.render_refs            # writes tests/data/render_reference.json
     .venv/bin/python -m vaserender.cli.render_refs --check    # prints the drift, writes nothing
+    .venv/bin/python -m vaserender.cli.render_refs --denoise  # also the converged picture of DENOISE_CASE
 
 The statistics (per-channel means of the tone-mapped image, mean alpha, the vase's
 pixel area) are compared with tolerances, never bit for bit: they survive a new
@@ -35,6 +36,11 @@ GENOTYPE_SEED = 20240601
 SIZE = 48
 QUALITY = "draft"
 SEED = 7
+#: The denoising regression: a converged picture (sRGB PNG) of one small catalogue
+#: image, against which ``tests/test_render.py`` scores the preset's denoised image
+#: with ꟻLIP. (studio, vase index, size, reference spp, preset, render seed).
+DENOISE_FILE = REFERENCE_FILE.with_name("denoise_reference_catalogue_128.png")
+DENOISE_CASE = ("catalogue", 0, 128, 4096, "standard", 11)
 #: Tolerances: absolute on tone-mapped means in [0, 1]; relative on the vase's pixel area.
 MEAN_TOLERANCE = 0.02
 AREA_TOLERANCE = 0.03
@@ -82,6 +88,17 @@ def compute() -> dict[str, Any]:
     }
 
 
+def denoise_reference() -> np.ndarray:
+    """``(h, w, 3)`` uint8: the converged sRGB picture of :data:`DENOISE_CASE`."""
+    from vaserender.bench.render import reference_image
+    from vaserender.render.images import to_srgb8
+    from vaserender.render.studio import load_studio
+
+    studio, index, size, spp, _, _ = DENOISE_CASE
+    ref = reference_image(load_studio(studio), case_genotypes(), index, size=size, spp=spp, threads=2)
+    return to_srgb8(ref.image)[..., :3]
+
+
 def compare(reference: dict[str, Any], stats: dict[str, Any]) -> list[str]:
     """Human-readable differences beyond tolerance (empty when all match)."""
     problems = []
@@ -101,7 +118,9 @@ def compare(reference: dict[str, Any], stats: dict[str, Any]) -> list[str]:
 @click.option("--output", type=click.Path(dir_okay=False, path_type=Path), default=REFERENCE_FILE,
               show_default=True, help="Where to write the reference statistics.")
 @click.option("--check", is_flag=True, help="Compare with the stored file instead of writing it.")
-def main(output: Path, check: bool) -> None:
+@click.option("--denoise", is_flag=True,
+              help=f"Also render the converged picture of the denoising regression ({DENOISE_FILE.name}).")
+def main(output: Path, check: bool, denoise: bool) -> None:
     """Regenerate (or check) the reference statistics of the tiny test renders."""
     from vaserender.io import write_json
 
@@ -118,6 +137,11 @@ def main(output: Path, check: bool) -> None:
         sys.exit(1 if problems else 0)
     write_json(output, data)
     click.echo(f"wrote {len(data['cases'])} reference statistics to {output}")
+    if denoise:
+        from PIL import Image
+
+        Image.fromarray(denoise_reference()).save(DENOISE_FILE, format="PNG")
+        click.echo(f"wrote the denoising reference to {DENOISE_FILE}")
 
 
 if __name__ == "__main__":

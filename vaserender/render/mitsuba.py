@@ -11,11 +11,12 @@ Each image takes up to three passes:
 
 * the **beauty pass**: a path tracer (depth from the quality preset) through the
   studio's lights, backdrop and material;
-* with denoising, the **guide pass**: the same scene seen by a primary-ray ``aov``
-  integrator (its own sensor, ``guide_spp`` independent samples) for the albedo and
-  normal guides of Intel Open Image Denoise. It costs a fraction of a path-traced
-  sample; wrapping the path tracer in an ``aov`` integrator instead made Mitsuba
-  3.9 launch two path-tracing kernels per image, which doubled the beauty pass;
+* with denoising, the **guide pass**: the same scene seen by a bare ``aov``
+  integrator (its own sensor, ``guide_spp`` multijitter samples) for the albedo and
+  normal guides of Intel Open Image Denoise, which are noise-free and anti-aliased
+  (OIDN is told so: ``cleanAux``). It costs a fraction of a path-traced sample;
+  wrapping the path tracer in an ``aov`` integrator instead made Mitsuba 3.9 launch
+  two path-tracing kernels per image, which doubled the beauty pass;
 
 and, when AOVs are asked for, the **AOV pass**: a cheap pass over the vase alone
 that gives its coverage (the object mask and the alpha of ``object`` studios),
@@ -394,12 +395,12 @@ def _backdrop_mesh(mi: Any, studio: Studio) -> Any:
 
 
 def beauty_scene_dict(
-    mi: Any, studio: Studio, *, size: int, sampler: str, spp: int, max_depth: int, vase: Any,
+    mi: Any, studio: Studio, *, size: int, sampler: str, spp: int, max_depth: int, vase: Any, rr_depth: int = 5,
 ) -> dict[str, Any]:
     """The studio's beauty-pass scene as a Mitsuba dict (``vase`` is a mesh object)."""
     scene: dict[str, Any] = {
         "type": "scene",
-        "integrator": {"type": "path", "max_depth": max_depth, "hide_emitters": True},
+        "integrator": {"type": "path", "max_depth": max_depth, "rr_depth": rr_depth, "hide_emitters": True},
         "sensor": _sensor_dict(mi, studio, size, sampler, spp),
         "vase": vase,
     }
@@ -555,17 +556,16 @@ class Renderer:
             self._scene = mi.load_dict(
                 beauty_scene_dict(
                     mi, studio, size=size, sampler=quality.sampler, spp=self.spp,
-                    max_depth=quality.max_depth, vase=self._mesh,
+                    max_depth=quality.max_depth, rr_depth=quality.rr_depth, vase=self._mesh,
                 )
             )
             self._params = mi.traverse(self._scene)
             if self._denoiser is not None and quality.guide_spp > 0:
-                self._guide_sensor = mi.load_dict(_sensor_dict(mi, studio, size, "independent", quality.guide_spp))
-                self._guide_integrator = mi.load_dict({
-                    "type": "aov", "aovs": "albedo:albedo,normal:sh_normal",
-                    # Depth 1 traces only the camera ray: its alpha is the geometry's coverage.
-                    "integrator": {"type": "path", "max_depth": 1, "hide_emitters": True},
-                })
+                # Stratified (multijitter) samples anti-alias the guides' edges at a few spp.
+                self._guide_sensor = mi.load_dict(_sensor_dict(mi, studio, size, "multijitter", quality.guide_spp))
+                # AOVs alone, without a nested integrator: a third of the cost of one
+                # that also traces a depth-1 path for colour and alpha.
+                self._guide_integrator = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"})
 
     # ---------------------------------------------------------------- public
 
@@ -627,16 +627,16 @@ class Renderer:
                     rgb = rgb + (1.0 - mask[..., None]) * (backdrop / gain)
                     composited = True
                 if self._denoiser.guides:
-                    # Channels: R G B A albedo(3) normal(3); A is the coverage of the scene's geometry.
+                    # Channels: albedo(3) normal(3).
                     g = np.array(
                         mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator,
                                   seed=seed),
                         dtype=np.float32,
                     )
-                    albedo = g[..., 4:7]
+                    albedo = g[..., 0:3]
                     if opaque_plain:
-                        albedo = albedo + (1.0 - g[..., 3:4]) * backdrop
-                    rgb = self._denoiser(rgb, albedo, g[..., 7:10])
+                        albedo = albedo + (1.0 - mask[..., None]) * backdrop
+                    rgb = self._denoiser(rgb, albedo, g[..., 3:6])
                 else:
                     rgb = self._denoiser(rgb)
             rgb = rgb * gain

@@ -142,6 +142,9 @@ class Quality:
         sampler: Mitsuba sampler plugin (``orthogonal``, ``multijitter``, ...).
         spp: samples per pixel of the beauty pass.
         max_depth: path depth (4 is indistinguishable from 6 for these studios).
+        rr_depth: the path depth from which Russian roulette may end a path (Mitsuba's
+            default 5); on a dark backdrop an early start ends most backdrop paths
+            after their first bounce, where they carry little light.
         denoise: Intel Open Image Denoise quality, or ``none``.
         guide_spp: samples per pixel (independent sampler) of the denoiser's albedo and
             normal guide pass; 0 denoises the colour alone.
@@ -159,6 +162,7 @@ class Quality:
     sampler: str = "orthogonal"
     spp: int = 16
     max_depth: int = 4
+    rr_depth: int = 5
     denoise: str = "none"
     guide_spp: int = 4
     aov_spp: int = 16
@@ -203,8 +207,14 @@ def survey_grade(quality: str | Quality | Mapping[str, Any], size: int) -> tuple
     return True, f"quality {name} at {size} px is survey grade ({psnr:g} dB, ꟻLIP {flip:g})"
 
 
-def size_warning(quality: Quality | Mapping[str, Any], size: int) -> str | None:
-    """A warning when ``size`` px is too small for ``quality`` to stay clean, else None."""
+def size_warning(quality: Quality | Mapping[str, Any], size: int, studio: Studio | None = None) -> str | None:
+    """A warning when ``size`` px is too small for ``quality`` to stay clean, else None.
+
+    ``quality``: a :class:`Quality` or its recorded settings. A ``studio`` without light
+    transport (``flat``) is never denoised, so it has no such size.
+    """
+    if studio is not None and not studio.shaded:
+        return None
     s = quality.settings() if isinstance(quality, Quality) else dict(quality)
     low = int(s.get("min_size", 8))
     if size < low:
@@ -449,6 +459,7 @@ def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
             sampler=r.choice("sampler", SAMPLERS, "orthogonal"),
             spp=r.integer("spp", 16, high=1 << 16),
             max_depth=r.integer("max_depth", 4, low=1, high=64),
+            rr_depth=r.integer("rr_depth", 5, low=1, high=64),
             denoise=r.choice("denoise", DENOISE, "none"),
             guide_spp=r.integer("guide_spp", 4, low=0, high=1 << 12),
             aov_spp=r.integer("aov_spp", 16, high=1 << 12),

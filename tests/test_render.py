@@ -476,7 +476,7 @@ def test_emitters_are_weighted_by_the_light_they_send_to_the_vase():
 def test_denoised_standard_is_not_blotchy():
     """The standard preset at 128 px against a stored converged picture (ꟻLIP): the old
     recipe (one independent sample per pixel under the denoiser) left a mottled glaze
-    and ragged edges, 0.074-0.079 here; today's standard scores about 0.049."""
+    and ragged edges, 0.076-0.083 here over four seeds; standard scores 0.048-0.050."""
     from PIL import Image
 
     from vaserender.bench.metrics import flip_map

@@ -13,8 +13,8 @@ Each image takes up to three passes:
   studio's lights, backdrop and material;
 * with denoising, the **guide pass**: the same scene seen by a bare ``aov``
   integrator (its own sensor, ``guide_spp`` multijitter samples) for the albedo and
-  normal guides of Intel Open Image Denoise, which are noise-free and anti-aliased
-  (OIDN is told so: ``cleanAux``). It costs a fraction of a path-traced sample;
+  normal guides of Intel Open Image Denoise, noise-free and anti-aliased. It costs
+  a fraction of a path-traced sample;
   wrapping the path tracer in an ``aov`` integrator instead made Mitsuba 3.9 launch
   two path-tracing kernels per image, which doubled the beauty pass;
 
@@ -449,9 +449,9 @@ class _Denoiser:
     """Intel Open Image Denoise on the CPU, with albedo and normal guides; one filter reused."""
 
     def __init__(self, quality: str, threads: int, guides: bool = True):
-        """``guides``: albedo and normal guides, which come from a primary-ray pass of
-        several samples per pixel and are noise-free: OIDN is told so (``cleanAux``)
-        and keeps the edges and highlights they show instead of smoothing them."""
+        """``guides``: albedo and normal guides. They come from a primary-ray pass and
+        are noise-free, yet telling OIDN so (``cleanAux``) cost 0.7-0.9 dB at 512 px
+        (it then trusts their anti-aliasing over the colour's): it is left off."""
         import pyoidn
 
         self.guides = guides
@@ -461,7 +461,7 @@ class _Denoiser:
         self.device.commit()
         self.filter = pyoidn.Filter(self.device, pyoidn.OIDN_FILTER_TYPE_RT)
         self.filter.set_bool("hdr", True)
-        self.filter.set_bool("cleanAux", bool(guides))
+        self.filter.set_bool("cleanAux", False)
         # A fixed input scale: OIDN's automatic exposure is a parallel reduction whose
         # result changes with thread timing, which made pixels differ between runs.
         self.filter.set_float("inputScale", 1.0)

@@ -201,7 +201,9 @@ def test_aovs_are_consistent(catalogue_standard, vases):
     assert 0 <= mask.min() and mask.max() <= 1 and mask.max() == 1
     inside = mask == 1
     assert np.all(depth[inside] > 0) and np.all(depth[mask == 0] == 0)
-    assert np.allclose(np.linalg.norm(normal[inside], axis=1), 1, atol=0.1)
+    # Unit normals, but for the few pixels across a crease (the lip), whose samples average two.
+    length = np.linalg.norm(normal[inside], axis=1)
+    assert np.all(length <= 1.01) and np.mean(np.abs(length - 1) <= 0.1) >= 0.99
 
 
 def test_renderer_rejects_bad_arguments(vases):

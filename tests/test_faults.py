@@ -406,3 +406,14 @@ def test_locating_an_error_leaves_the_original_alone_once_dask_is_imported():
     err = GenotypeError("is missing", index=4, field="breaks")
     moved = err.at(file="v.jsonl", line=7)
     assert (moved.line, err.line, err.file) == (7, None, None)
+
+
+def test_dataset_build_warns_when_the_size_is_too_small_for_the_preset(tmp_path):
+    from click.testing import CliRunner
+
+    from vaserender.cli import main
+
+    res = CliRunner().invoke(main, ["dataset", "build", "--random", "1", "--quality", "draft", "--size", "32",
+                                    "--quiet", "-o", str(tmp_path / "ds")])
+    assert res.exit_code == 0, res.output
+    assert "warning: quality draft at 32 px dissolves into blotches" in res.output

@@ -377,3 +377,14 @@ def test_evolve_states_the_few_points_weight_and_can_keep_it(tmp_path):
     bad = run("evolve", "--weights", w, "--seed", 5, "--few-points-as-is", "--few-points-base", 0.3, "-o",
               tmp_path / "c.jsonl", ok=False)
     assert bad.exit_code != 0 and "excludes --few-points-base" in bad.output
+
+
+# --- rendering grade ----------------------------------------------------------------
+
+def test_a_kit_warns_when_its_pictures_are_below_survey_grade():
+    from vaserender.survey.kit import rendering_grade
+
+    assert "below survey grade" in rendering_grade({"spec": {"quality": "draft", "size": 512}})
+    assert rendering_grade({"spec": {"quality": "fine", "size": 512}}) is None
+    assert "dissolves" in rendering_grade({"spec": {"quality": "fine", "size": 32}})
+    assert "cannot tell" in rendering_grade({"spec": {"quality": "no-such-preset", "size": 512}})

@@ -80,6 +80,10 @@ def build(config, output, n_random, n_evolved, n_birkhoff, n_map_elites, control
     if config is None and not sources:
         raise UsageError("give a CONFIG.toml or at least one source (--random, --evolved, --birkhoff, --map-elites, --control, --genotypes)")
     spec = load_spec(config, overrides, base=Path.cwd())
+    from vaserender.render.studio import load_quality, load_studio, size_warning
+
+    if (warning := size_warning(load_quality(spec.quality), spec.size, load_studio(spec.studio))) is not None:
+        click.echo(f"warning: {warning}", err=True)
     if scheduler is not None:
         send_dask_logs_to(output / "job.log")
     report = run_build(spec, output, base=Path.cwd(), workers=workers, scheduler=scheduler, retries=retries,

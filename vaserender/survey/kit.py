@@ -28,7 +28,8 @@ import numpy as np
 
 from vaserender import io
 from vaserender.core.measures import MEASURE_VERSION
-from vaserender.errors import InputError
+from vaserender.errors import InputError, StudioError
+from vaserender.render.studio import survey_grade
 from vaserender.survey import POSITIONS, TRIAL_SIZE
 from vaserender.survey.design import balanced_design
 from vaserender.survey.kit_print import write_print_kit
@@ -159,6 +160,18 @@ def recovery_plan(items: list[Mapping[str, Any]], *, params: KitParams) -> Recov
     return trials_needed(truth, spearman=params.recovery, share=params.recovery_share, seed=params.seed, groups=groups)
 
 
+def rendering_grade(job: Mapping[str, Any]) -> str | None:
+    """A warning when the dataset's images were rendered below survey grade (by its quality
+    preset as defined now, at its size), else None."""
+    spec = job.get("spec") or {}
+    quality, size = spec.get("quality", "standard"), int(spec.get("size", 512))
+    try:
+        fit, reason = survey_grade(quality, size)
+    except StudioError as err:
+        return f"cannot tell whether the dataset's pictures are survey grade ({err})"
+    return None if fit else f"the dataset's pictures are below survey grade: {reason}"
+
+
 def make_kit(dataset: Path, out: Path, *, params: KitParams, texts: Path | None = None) -> dict[str, Any]:
     """Write the kit folder ``out`` (atomically) and return its record."""
     if params.web_design not in ("adaptive", "balanced"):
@@ -197,6 +210,8 @@ def make_kit(dataset: Path, out: Path, *, params: KitParams, texts: Path | None 
         warnings.append(f"a session of {n_trials} trials is short of the {needed} that simulated sessions need for "
                         f"Spearman >= {plan.spearman:g} in {plan.share:.0%} of runs")
     job = _dataset_job(dataset)
+    if (grade := rendering_grade(job)) is not None:
+        warnings.append(grade)
     kit = {
         "format": "vaserender-survey-kit", "version": KIT_VERSION, "kit_id": "", "seed": params.seed,
         "parameters": asdict(params) | {"trials": n_trials}, "software": io.software_versions(),

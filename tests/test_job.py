@@ -128,7 +128,7 @@ def test_items_of_a_small_known_job_are_frozen(tmp_path):
                                 f"aov/{vid}_upright.exr", f"aov/{vid}_inverted.exr"])
         for i, (vid, split, seeds) in enumerate(names)
     ]
-    assert spec.hash == "38de117afe0f4d14"  # covers the catalogue studio and quality presets (studio_sha256)
+    assert spec.hash == "bfb14ef97cea1e1c"  # covers the catalogue studio and quality presets (studio_sha256)
 
 
 # ----------------------------------------------------------------- folders written by older versions

@@ -11,6 +11,18 @@ WEB_HEADER = ["participant", "kit_id", "session_seed", "design", "design_educati
               "item_C", "item_D", "chosen_position", "chosen_id", "response_ms", "attention_check", "attention_passed"]
 
 
+def run(*args, ok=True):
+    """``vaserender ARGS`` through click's runner; asserts exit 0 unless ``ok`` is False."""
+    from click.testing import CliRunner
+
+    from vaserender.cli import main
+
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    if ok:
+        assert result.exit_code == 0, result.output
+    return result
+
+
 def build_dataset(tmp: Path, *, count: int = 12, seed: int = 1) -> Path:
     from vaserender.data.build import build, load_spec
 

@@ -5,18 +5,9 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from survey_helpers import WEB_HEADER, build_dataset, web_rows, write_csv
-from vaserender.cli import main
+from survey_helpers import WEB_HEADER, build_dataset, run, web_rows, write_csv
 from vaserender.io import load_weights
-
-
-def run(*args, ok=True):
-    result = CliRunner().invoke(main, [str(a) for a in args])
-    if ok:
-        assert result.exit_code == 0, result.output
-    return result
 
 
 @pytest.fixture(scope="module")

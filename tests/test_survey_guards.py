@@ -10,23 +10,14 @@ import shutil
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from click.testing import CliRunner
 
-from survey_helpers import WEB_HEADER, build_dataset, web_rows, write_csv
-from vaserender.cli import main
+from survey_helpers import WEB_HEADER, build_dataset, run, web_rows, write_csv
 from vaserender.core.measures import MEASURE_VERSION
 from vaserender.survey.fit import logit_weights
 from vaserender.survey.protocol import trials_needed
 
 NAMES = ("birkhoff_original", "curvature_abs", "inflection_spacing", "few_points", "product_of_distances",
          "smoothness", "end_angles", "balance", "centre_of_mass")
-
-
-def run(*args, ok=True):
-    result = CliRunner().invoke(main, [str(a) for a in args])
-    if ok:
-        assert result.exit_code == 0, result.output
-    return result
 
 
 @pytest.fixture(scope="module")

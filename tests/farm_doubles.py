@@ -46,3 +46,11 @@ def silhouette_renderer(settings):
 
 def dying_renderer(settings):
     os._exit(3)  # as a worker killed while it loads the renderer (out of memory, a broken library)
+
+
+def dataset_bytes(root: Path) -> dict[str, bytes]:
+    """Every file listed in a dataset's manifest, and the manifest itself: what "byte-identical" compares."""
+    from vaserender.data.verify import MANIFEST
+
+    listed = [line.split("  ", 1)[1] for line in (root / MANIFEST).read_text().splitlines()]
+    return {rel: (root / rel).read_bytes() for rel in listed + [MANIFEST]}

@@ -83,7 +83,7 @@ def test_each_vase_is_measured_once_and_its_inverted_row_is_the_other_view():
         assert up["preferred_orientation"] == down["preferred_orientation"] == t.vases[k]["preferred_orientation"]
         assert up["is_preferred_orientation"] != down["is_preferred_orientation"]
         preferred = up if up["is_preferred_orientation"] else down
-        assert preferred["orientation_score"] >= min(up["orientation_score"], down["orientation_score"])
+        assert preferred["orientation_score"] == max(up["orientation_score"], down["orientation_score"])
         assert preferred["orientation"] == ("upright" if up["orientation_score"] >= down["orientation_score"]
                                             else "inverted")
     # Measuring the flipped genotypes instead would give other numbers for some of these vases.
@@ -286,14 +286,16 @@ def test_webdataset_iterates_each_split_with_the_tables_records(tmp_path):
     rows = {r["image_id"]: r for r in pq.read_table(root / "images.parquet").to_pylist()}
     for split in ("train", "validation", "test"):
         count = len(list((root / "shards").glob(f"{split}-*.tar")))
-        if not count:
+        if not any(r["split"] == split for r in rows.values()):
+            assert count == 0, split
             continue
+        assert count, split
         pattern = str(root / "shards" / f"{split}-{{000000..{count - 1:06d}}}.tar")
         seen = []
-        for sample in wds.WebDataset(pattern, shardshuffle=False).decode("pil"):
-            record = sample["json"]
-            assert sample["__key__"] == f"{split}_{record['image_id']}" and record["split"] == split
+        for shard_sample in wds.WebDataset(pattern, shardshuffle=False).decode("pil"):
+            record = shard_sample["json"]
+            assert shard_sample["__key__"] == f"{split}_{record['image_id']}" and record["split"] == split
             assert record == rows[record["image_id"]]  # the same typed record as images.parquet
-            assert sample["png"].size == (32, 32)
+            assert shard_sample["png"].size == (32, 32)
             seen.append(record["image_id"])
         assert sorted(seen) == sorted(i for i, r in rows.items() if r["split"] == split)

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from farm_doubles import dataset_bytes
 
 from vaserender.errors import JobError
 from vaserender.data.build import build, load_spec
-from vaserender.data.verify import MANIFEST, verify
+from vaserender.data.verify import verify
 
 
 DOUBLE = "farm_doubles:silhouette_renderer"
@@ -21,12 +22,6 @@ ROOT = Path(__file__).resolve().parent.parent
 def spec(tmp_path, **overrides):
     values = {"seed": 3, "quality": "draft", "size": 32, "sources": [{"kind": "random", "count": 6}], **overrides}
     return load_spec(None, values, base=tmp_path)
-
-
-def dataset_bytes(root: Path) -> dict[str, bytes]:
-    """Every file listed in the manifest, and the manifest itself."""
-    listed = [line.split("  ", 1)[1] for line in (root / MANIFEST).read_text().splitlines()]
-    return {rel: (root / rel).read_bytes() for rel in listed + [MANIFEST]}
 
 
 def ledger(root: Path) -> list[dict]:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from farm_doubles import dataset_bytes
 
 from vaserender import io
 from vaserender.cli import main
@@ -308,11 +309,6 @@ def alive(process: tuple[int, str]) -> bool:
     except OSError:
         return False
     return fields[0] != "Z" and fields[19] == process[1]
-
-
-def dataset_bytes(folder: Path) -> dict[str, bytes]:
-    listed = [line.split("  ", 1)[1] for line in (folder / "checksums.sha256").read_text().splitlines()]
-    return {rel: (folder / rel).read_bytes() for rel in [*listed, "checksums.sha256"]}
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")

@@ -326,7 +326,8 @@ def test_item_seeds_and_names_are_frozen():
     assert item_seeds(0, 0) == tuple(int(v) for v in np.random.SeedSequence((0, 0)).generate_state(2))
     assert item_seeds(11, 3) == (520846937, 3839253123)
     assert (image_seed(11, 3, "upright"), image_seed(11, 3, "inverted")) == item_seeds(11, 3)
-    assert item_seeds(11, 4) != item_seeds(11, 3) != item_seeds(12, 3)
+    assert item_seeds(11, 4) != item_seeds(11, 3) and item_seeds(12, 3) != item_seeds(11, 3)
+    assert item_seeds(11, 4) != item_seeds(12, 3)
     assert image_name("3fa2c1b07d9e", "inverted") == "3fa2c1b07d9e_inverted"
 
 

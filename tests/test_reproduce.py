@@ -114,3 +114,16 @@ def test_bad_parameters_are_refused(tmp_path):
         res = CliRunner().invoke(main, ["reproduce", *args])
         assert res.exit_code == 1 and message in res.output
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sheets_folder_that_cannot_be_made_is_refused_before_anything_runs(tmp_path, monkeypatch):
+    from vaserender.bench import fidelity
+
+    def must_not_run(params):
+        raise AssertionError("the reproduction ran before --sheets was checked")
+
+    monkeypatch.setattr(fidelity, "reproduce", must_not_run)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    res = CliRunner().invoke(main, ["reproduce", "--quick", "--sheets", str(blocker / "sheets")])
+    assert res.exit_code == 1 and "is a file, not a folder" in res.output

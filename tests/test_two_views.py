@@ -21,11 +21,11 @@ from vaserender.search.map_elites import MapElitesParams, map_elites
 TABLE = io.load_standardisation()
 
 
-def with_breaks(min_size=1, max_size=6):
-    """Batches of genotypes, each with at least one break: 5 finite genes, breaks in range."""
+def genotype_batches(min_size=1, max_size=6):
+    """Batches of genotypes, with and without breaks: 5 finite genes, breaks in range."""
     gene = st.floats(-4, 4, allow_nan=False, allow_infinity=False)
     brk = st.tuples(*[st.one_of(st.just(0), st.integers(int(lo), int(hi))) for lo, hi in zip(BREAK_LOW, BREAK_HIGH)])
-    one = st.tuples(st.lists(gene, min_size=5, max_size=5), brk.filter(any))
+    one = st.tuples(st.lists(gene, min_size=5, max_size=5), brk)
     return st.lists(one, min_size=min_size, max_size=max_size).map(
         lambda rows: Genotypes(x=np.array([r[0] for r in rows], dtype=float),
                                breaks=np.array([r[1] for r in rows], dtype=np.int64)))
@@ -52,7 +52,7 @@ def assert_records(e: Evaluation, ids) -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(with_breaks(), st.sampled_from([FINAL, FIRST]))
+@given(genotype_batches(), st.sampled_from([FINAL, FIRST]))
 def test_evaluate_gives_one_record_in_two_exact_views(g, weights):
     e = evaluate(g, weights=weights, standardisation=TABLE)
     assert_two_views(e)
@@ -62,7 +62,7 @@ def test_evaluate_gives_one_record_in_two_exact_views(g, weights):
 
 
 @settings(max_examples=60, deadline=None)
-@given(with_breaks(), st.data())
+@given(genotype_batches(), st.data())
 def test_a_turned_record_swaps_its_views_and_keeps_its_style(g, data):
     e = evaluate(g, weights=FINAL, standardisation=TABLE)
     which = np.array(data.draw(st.lists(st.booleans(), min_size=len(g), max_size=len(g))))
@@ -80,7 +80,7 @@ def test_a_turned_record_swaps_its_views_and_keeps_its_style(g, data):
 
 
 @settings(max_examples=25, deadline=None)
-@given(with_breaks(min_size=2, max_size=5), st.integers(0, 2**32 - 1), st.sampled_from(["final", "first"]))
+@given(genotype_batches(min_size=2, max_size=5), st.integers(0, 2**32 - 1), st.sampled_from(["final", "first"]))
 def test_an_evolved_population_carries_exact_two_view_records(g, seed, method):
     # Every member of the pool with O < 0 is turned over (final method), so records are turned often.
     params = EvolutionParams(method=method, population=len(g), generations=2, orientation_flip=1.0)

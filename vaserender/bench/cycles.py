@@ -69,7 +69,7 @@ def blender_camera(origin: Sequence[float], target: Sequence[float]) -> np.ndarr
 
 
 def check_studio(studio: Studio) -> None:
-    """Raise ``ValueError`` unless the Cycles scene can match ``studio`` (a catalogue-like one)."""
+    """Raise :class:`ParameterError` unless the Cycles scene can match ``studio`` (a catalogue-like one)."""
     problems = []
     if studio.camera.projection != "perspective":
         problems.append("a perspective camera")

@@ -37,7 +37,7 @@ TARGET = {"pairwise_difference_ratio_at_least": 2.0, "fitness_ratio_at_least": 0
 
 def check_inputs(*, seeds: tuple[int, ...], count: int, generations: int,
                  map_elites: Mapping[str, Any], baselines: tuple[str, ...]) -> None:
-    """Raise ``ValueError`` naming the first bad input, before anything runs."""
+    """Raise :class:`ParameterError` naming the first bad input, before anything runs."""
     if not seeds or any(s < 0 for s in seeds):
         raise ParameterError(f"seeds must be one or more integers >= 0, got {list(seeds)}")
     if len(set(seeds)) != len(seeds):

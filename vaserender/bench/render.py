@@ -100,7 +100,7 @@ REFERENCE_SUBDIVISIONS = 6
 
 
 def check_reference_spp(spp: int, pass_spp: int = 64) -> None:
-    """Raise ``ValueError`` unless ``spp`` splits into two equal halves of passes of ``pass_spp``."""
+    """Raise :class:`ParameterError` unless ``spp`` splits into two equal halves of passes of ``pass_spp``."""
     if spp < 2 * pass_spp or spp % (2 * pass_spp):
         raise ParameterError(f"reference spp must be a multiple of {2 * pass_spp} "
                          f"(two halves of passes of {pass_spp}), got {spp}")

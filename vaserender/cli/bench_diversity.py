@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import click
 
 from vaserender.errors import ParameterError
+from vaserender.cli.outputs import check_sheets_folder, write_sheets
 from vaserender.cli.common import UsageError, int_list, name_list
 
 #: The GA baselines, as in :data:`vaserender.bench.diversity.BASELINES` (kept here so
@@ -39,7 +39,6 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
       vaserender bench diversity --seeds 1,2,3
       vaserender bench diversity --baseline runs --seeds 1,2,3,4,5,6,7,8,9,10 --sheets outputs/diversity
     """
-    from vaserender import io
     from vaserender.bench.diversity import bench_diversity, check_inputs
 
     seed_list = int_list(seeds, "--seeds")
@@ -52,28 +51,12 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
     except ParameterError as err:
         raise UsageError(str(err)) from None
     if sheets is not None:
-        _check_folder(sheets)
+        check_sheets_folder(sheets)
     report, pictures = bench_diversity(seeds=seed_list, count=count, threshold=threshold, generations=generations,
                                        map_elites=options, baselines=baselines, sheets=sheets is not None)
     if sheets is not None:
         report["sheets"] = {"folder": str(sheets), "files": sorted(pictures)}
     text = json.dumps(report, indent=2, allow_nan=False)
     if sheets is not None:
-        try:
-            with io.staged_files(sheets) as stage:
-                for name, image in pictures.items():
-                    image.save(stage / name, format="PNG")
-        except OSError as err:
-            raise UsageError(f"--sheets {sheets}: cannot write the contact sheets ({err.strerror or err})") from None
+        write_sheets(sheets, pictures)
     click.echo(text)
-
-
-def _check_folder(folder: Path) -> None:
-    """Refuse a ``--sheets`` folder that cannot be made, before hours of work."""
-    ancestor = folder.absolute()
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise UsageError(f"--sheets {folder}: {ancestor} is a file, not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise UsageError(f"--sheets {folder}: {ancestor} is not writable")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from vaserender.cli.common import UsageError
@@ -40,3 +41,26 @@ def write_rows_and_picture(output: Path, rows: list, image, picture: Path | None
     with io.atomic_path(picture) as tmp:
         image.save(tmp, format="PNG")
         io.write_records(output, rows)
+
+
+def check_sheets_folder(folder: Path) -> None:
+    """Refuse a ``--sheets`` folder that cannot be made, before minutes or hours of work."""
+    ancestor = folder.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise UsageError(f"--sheets {folder}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UsageError(f"--sheets {folder}: {ancestor} is not writable")
+
+
+def write_sheets(folder: Path, pictures: dict) -> None:
+    """Write ``{file name: Pillow image}`` as PNGs into ``folder``, all or nothing."""
+    from vaserender import io
+
+    try:
+        with io.staged_files(folder) as stage:
+            for name, image in pictures.items():
+                image.save(stage / name, format="PNG")
+    except OSError as err:
+        raise UsageError(f"--sheets {folder}: cannot write the contact sheets ({err.strerror or err})") from None

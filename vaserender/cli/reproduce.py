@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from vaserender.errors import ParameterError
+from vaserender.cli.outputs import check_sheets_folder, write_sheets
 from vaserender.cli.common import UsageError, int_list
 
 
@@ -44,14 +45,14 @@ def reproduce(seeds: str | None, quick: bool, output: Path | None, sheets: Path 
             params = FidelityParams() if seed_list is None else FidelityParams(seeds=seed_list)
     except ParameterError as err:
         raise UsageError(str(err)) from None
+    if sheets is not None:
+        check_sheets_folder(sheets)
     result = measure(params)
     report = result.report
     if sheets is not None:
         pictures = contact_sheets(result)
         report["sheets"] = {"folder": str(sheets), "files": sorted(pictures)}
-        with io.staged_files(sheets) as stage:
-            for name, image in pictures.items():
-                image.save(stage / name, format="PNG")
+        write_sheets(sheets, pictures)
     if output is not None:
         io.write_json(output, report)
     click.echo(table_text(report))
@@ -76,4 +77,3 @@ def table_text(report: dict) -> str:
     criteria = "\n".join(f"  {i + 1}. {row['fact']}: {row['criterion']}" for i, row in enumerate(report["rows"]))
     text = "\n".join(line.rstrip() for line in console.export_text().splitlines() if line.strip())
     return head + "\n\n" + text + "\n\ncriteria:\n" + criteria + "\n"
-

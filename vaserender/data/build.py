@@ -72,7 +72,7 @@ def load_spec(config: Path | None, overrides: Mapping[str, Any], *, base: Path) 
             path = Path(src.path) if Path(src.path).is_absolute() else base / src.path
             if not path.is_file():
                 raise JobError(f"{where}: sources[{i}]: {path}: no such file")
-            src = replace(src, path=str(path.resolve()), sha256=hashlib.sha256(path.read_bytes()).hexdigest())
+            src = replace(src, path=str(path.resolve()), sha256=io.sha256_file(path))
         sources.append(src)
     from vaserender.render.studio import find_studio
 
@@ -164,9 +164,7 @@ def check_folder(root: Path, spec: JobSpec) -> bool:
         raise JobError(f"{root} exists and is not a vaserender dataset of this job; refusing to write into it")
     try:
         theirs = folder_job(job_file).hash
-    except JobError as err:
-        theirs = f"unreadable: {err}"
-    except InputError as err:
+    except InputError as err:  # JobError included
         theirs = f"unreadable: {err}"
     if theirs != spec.hash:
         raise JobError(

@@ -41,10 +41,10 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from vaserender.errors import JobError
-from vaserender.data.job import ORIENTATIONS, SPLITS, Item, JobSpec, aov_path, image_path
+from vaserender.data.job import SPLITS, Item, JobSpec, aov_path, image_path
 from vaserender.data.schema import Column, ImagePath, Value, arrow_table, image_columns, vase_columns
 from vaserender.render.images import AOV_PNG_FOLDER, DEPTH_PNG_LEVELS_PER_UNIT, aov_png_names
-from vaserender.render.output import image_name
+from vaserender.render.output import ORIENTATIONS, image_name
 
 
 @dataclass(frozen=True, kw_only=True)

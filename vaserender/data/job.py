@@ -27,7 +27,6 @@ from vaserender.render.output import image_name, item_seeds
 
 SOURCE_KINDS = ("random", "evolved", "birkhoff", "map-elites", "control", "file")
 SPLITS = ("train", "validation", "test")
-ORIENTATIONS = ("upright", "inverted")
 #: Formats a job writes unless it says otherwise (names in :mod:`vaserender.data.formats`).
 DEFAULT_FORMATS = ("imagefolder", "parquet")
 DEFAULT_SPLITS = (("train", 0.8), ("validation", 0.1), ("test", 0.1))

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from vaserender.data.farm import SIDECAR_DIR
-from vaserender.render.pipeline import sha256_file
+from vaserender.io import sha256_file
 from vaserender.data.formats import item_files
 from vaserender.data.job import Item, JobSpec
 

@@ -16,8 +16,8 @@ from vaserender.core.genotype import Genotypes
 from vaserender.core.measures import MEASURE_NAMES, MEASURE_VERSION
 from vaserender.core.profile import Profiles
 from vaserender.data.formats import Tables, format_columns
-from vaserender.data.job import ORIENTATIONS, Item, JobSpec, image_path
-from vaserender.render.output import image_name
+from vaserender.data.job import Item, JobSpec, image_path
+from vaserender.render.output import ORIENTATIONS, image_name
 
 
 def _shape(g: Genotypes, p: Profiles, k: int) -> dict:
@@ -42,13 +42,14 @@ def dataset_rows(spec: JobSpec, items: list[Item], done: Container[int], softwar
     job = {"studio": spec.studio, "quality": spec.quality, "size": spec.size, "job_seed": spec.seed,
            "weights_name": spec.weights, "weights": {n: weights.get(n) for n in MEASURE_NAMES},
            "software": dict(sorted(software.items()))}
+    prefers_upright, up = record.prefers_upright, record.upright
     images, vases = [], []
     for k, it in enumerate(finished):
-        preferred = "upright" if record.prefers_upright[k] else "inverted"
-        up = record.upright
+        preferred = "upright" if prefers_upright[k] else "inverted"
+        stored_k = it.genotypes()
         vases.append({
             "vase_id": it.vase_id, "item_index": it.index, "source": it.source, "split": it.split,
-            **_shape(it.genotypes(), record.profiles, k),
+            **_shape(stored_k, record.profiles, k),
             "measures": {n: float(v[k]) for n, v in up.raw.items()},
             "standardised": {n: float(v[k]) for n, v in up.standardised.items()},
             "measure_version": MEASURE_VERSION,
@@ -58,7 +59,7 @@ def dataset_rows(spec: JobSpec, items: list[Item], done: Container[int], softwar
         })
         for o, seed in zip(ORIENTATIONS, it.seeds):
             view = record.view(o)
-            genotype = it.genotypes() if o == "upright" else it.genotypes().flip()
+            genotype = stored_k if o == "upright" else stored_k.flip()
             images.append({
                 "file_name": image_path(it, o), "image_id": image_name(it.vase_id, o), "vase_id": it.vase_id,
                 "orientation": o, "split": it.split, "source": it.source,

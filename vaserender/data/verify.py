@@ -7,7 +7,7 @@ from pathlib import Path
 from vaserender import io
 from vaserender.errors import JobError
 from vaserender.data.farm import SIDECAR_DIR
-from vaserender.render.pipeline import sha256_file
+from vaserender.io import sha256_file
 from vaserender.data.formats import Tables, chosen
 from vaserender.data.job import DEFAULT_FORMATS, SPLITS
 from vaserender.data.jobfile import spec_from_record

@@ -132,9 +132,3 @@ def partial_effects_image(panels: Sequence, *, title: str, x_label: str, y_label
                 draw.line((ax + s * (bx - ax), ay + s * (by - ay), ax + e * (bx - ax), ay + e * (by - ay)), fill=colour, width=2)
     draw.text((cols * cw - 430, 48), f"y: {y_label}", fill=INK, font=load_font(12))
     return img
-
-
-def save_png(image, path: str | os.PathLike) -> None:
-    """Write a Pillow image as a PNG, atomically."""
-    with atomic_path(path) as tmp:
-        image.save(tmp, format="PNG")

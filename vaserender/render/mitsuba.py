@@ -41,10 +41,10 @@ from vaserender import __version__
 from vaserender.core.genotype import Genotypes
 from vaserender.errors import RendererUnavailable
 from vaserender.render.images import srgb_encode, to_srgb8
+from vaserender.render.output import ORIENTATIONS, check_orientation
 from vaserender.render.studio import Quality, Studio
 
 VARIANT = "llvm_ad_rgb"
-ORIENTATIONS = ("upright", "inverted")
 #: Largest image side accepted (memory of the film and the denoiser grows with its square).
 MAX_SIZE = 4096
 MIN_SIZE = 8
@@ -220,8 +220,7 @@ def vase_mesh(
     """The render mesh of one vase; ``inverted`` is the flipped genotype (same camera)."""
     from vaserender.geometry.mesh import render_mesh
 
-    if orientation not in ORIENTATIONS:
-        raise ValueError(f"orientation must be one of {ORIENTATIONS}, got {orientation!r}")
+    check_orientation(orientation)
     g = genotypes[index] if orientation == "upright" else genotypes[index].flip()
     return MeshArrays.from_trimesh(render_mesh(g, 0, kind=kind, segments=segments, subdivisions=subdivisions))
 
@@ -584,8 +583,7 @@ class Renderer:
         aovs: bool = False,
     ) -> RenderedImage:
         """Render vase ``index`` of ``genotypes`` (upright or inverted) with ``seed``."""
-        if orientation not in ORIENTATIONS:
-            raise ValueError(f"orientation must be one of {', '.join(ORIENTATIONS)}, got {orientation!r}")
+        check_orientation(orientation)
         arrays = vase_mesh(
             genotypes, index, orientation=orientation, kind=self.mesh_kind,
             segments=self.quality.segments, subdivisions=self.quality.subdivisions,

@@ -15,7 +15,6 @@ bytes whoever renders them.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import os
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -23,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, Protocol, Sequence
 
+from vaserender.io import sha256_file
 from vaserender.core.genotype import Genotypes
 from vaserender.render.images import AOV_PNG_FOLDER, aov_png_names, write_aov_pngs, write_exr, write_png
 from vaserender.render.mitsuba import RenderedImage, Renderer
@@ -88,15 +88,6 @@ class ImageOutcome:
     files: tuple[WrittenFile, ...] = ()
     error: Exception | None = None
     image: RenderedImage | None = None
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    """SHA-256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def renderer_function(renderer: Renderer) -> RenderFunction:
@@ -195,6 +186,5 @@ __all__ = [
     "job_vases",
     "render_to_files",
     "renderer_function",
-    "sha256_file",
     "write_image",
 ]

@@ -279,8 +279,7 @@ def load_studio(name_or_path: str | os.PathLike | Traversable) -> Studio:
 
 def _read_toml(path: Traversable) -> dict[str, Any]:
     try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
+        return tomllib.loads(path.read_bytes().decode("utf-8-sig"))  # a byte-order mark is ignored, as everywhere
     except UnicodeDecodeError:
         raise StudioError(f"{path}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as err:

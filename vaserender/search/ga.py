@@ -36,7 +36,7 @@ METHODS = FITNESS
 
 
 def check_probabilities(params: object, names: tuple[str, ...]) -> None:
-    """Raise ``ValueError`` naming the first attribute of ``params`` outside [0, 1]."""
+    """Raise :class:`ParameterError` naming the first attribute of ``params`` outside [0, 1]."""
     for name in names:
         p = getattr(params, name)
         if not 0.0 <= p <= 1.0:

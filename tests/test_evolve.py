@@ -51,20 +51,24 @@ def test_final_method_draws_few_points_weight_per_run():
 
 
 def test_final_method_turns_nearly_every_vase_right_way_up():
-    """SPEC §6: the pool-wide flip leaves a few of 20 with O < 0 (the original's re-run: 2–4).
+    """SPEC §6: the pool-wide flip leaves 2–4 of 20 with O < 0 (the original's re-run).
 
-    Measured with measure version 2: 36 of 200 over seeds 0–9 (2–5 per seed), best vase
-    upright in 9 of 10; flipping children only leaves about half upside down.
+    Measured with measure version 2 over seeds 0–59: 3.12 of 20 on average (15.6 %),
+    48 of 60 runs with 2–4, best vase upright in 58. Over any 10 seeds the mean moves
+    by about 0.3 vases (seeds 0–9: 3.6), so the run is judged over 30. Flipping
+    children only leaves about half of the population upside down.
     """
-    negative, best_upright = 0, 0
-    for seed in range(10):
+    counts, best_upright = [], 0
+    for seed in range(30):
         r = evolve(np.random.default_rng(seed), params=EvolutionParams(method="final"), weights=FINAL,
                    standardisation=TABLE)
         o = r.evaluation.upright.orientation
-        negative += int((o < 0).sum())
+        counts.append(int((o < 0).sum()))
         best_upright += bool(o[0] >= 0)
-    assert negative <= 0.2 * 10 * 20
-    assert best_upright >= 9
+    counts = np.array(counts)
+    assert counts.mean() <= 3.5  # 17.5 % of 20; the original's 2–4 centres on 15 %
+    assert ((counts >= 2) & (counts <= 4)).mean() >= 0.7
+    assert best_upright >= 27
 
 
 def test_final_method_turns_over_parents_too():

@@ -128,7 +128,7 @@ def test_items_of_a_small_known_job_are_frozen(tmp_path):
                                 f"aov/{vid}_upright.exr", f"aov/{vid}_inverted.exr"])
         for i, (vid, split, seeds) in enumerate(names)
     ]
-    assert spec.hash == "bfb14ef97cea1e1c"  # covers the catalogue studio and quality presets (studio_sha256)
+    assert spec.hash == "651f735e0e7cde29"  # covers the catalogue studio and the preset (studio_sha256)
 
 
 # ----------------------------------------------------------------- folders written by older versions
@@ -155,3 +155,27 @@ def test_old_folder_resumes_without_rendering_again(tmp_path):
     assert (report.rendered, report.reused, report.failed) == (0, 2, [])
     assert verify(root) == []
     assert json.loads((root / "job.json").read_text()) == record("plain")  # the folder's record is kept
+
+
+def test_the_studio_hash_follows_the_pixels_not_the_measured_figures(tmp_path, monkeypatch):
+    """A re-measured figure or another preset's edit keeps the job; a render setting of its
+    own preset or a studio edit makes it another job."""
+    shipped = (ROOT / "scenes" / "quality.toml").read_text()
+    scenes = tmp_path / "scenes"
+    scenes.mkdir()
+    monkeypatch.setenv("VASERENDER_SCENES", str(scenes))
+
+    def studio_hash(quality_toml: str, studio_toml: str | None = None) -> str:
+        (scenes / "quality.toml").write_text(quality_toml)
+        if studio_toml is not None:
+            (scenes / "catalogue.toml").write_text(studio_toml)
+        return load_spec(None, PLAIN, base=tmp_path).studio_sha256
+
+    first = studio_hash(shipped)
+    draft = shipped.index("[draft]")
+    remeasured = shipped[:draft] + shipped[draft:].replace("psnr_measured =", "psnr_measured = 1.0 #", 1)
+    assert studio_hash(remeasured) == first
+    assert studio_hash(shipped.replace("[final]\n", "[final]\nrr_depth = 3\n", 1)) == first
+    assert studio_hash(shipped[:draft] + shipped[draft:].replace("spp = 2", "spp = 3", 1)) != first
+    catalogue = (ROOT / "scenes" / "catalogue.toml").read_text()
+    assert studio_hash(shipped, catalogue.replace("exposure = 1.5", "exposure = 1.6", 1)) != first

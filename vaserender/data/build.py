@@ -74,10 +74,8 @@ def load_spec(config: Path | None, overrides: Mapping[str, Any], *, base: Path) 
                 raise JobError(f"{where}: sources[{i}]: {path}: no such file")
             src = replace(src, path=str(path.resolve()), sha256=io.sha256_file(path))
         sources.append(src)
-    from vaserender.render.studio import find_studio
-
     check_job(spec)
-    return replace(spec, sources=tuple(sources), studio_sha256=_studio_hash(find_studio(spec.studio)))
+    return replace(spec, sources=tuple(sources), studio_sha256=_studio_hash(spec))
 
 
 def check_job(spec: JobSpec) -> None:
@@ -96,16 +94,14 @@ def check_job(spec: JobSpec) -> None:
                 raise JobError(f"sources[{i}]: {err}") from None
 
 
-def _studio_hash(studio_path: Path) -> str:
-    """Hash of the studio file and the quality presets: changing either is a new job."""
-    from vaserender.render.studio import QUALITY_FILE, scenes_dirs
+def _studio_hash(spec: JobSpec) -> str:
+    """Hash of the studio's content and of the quality preset's render settings: a change
+    to either is a new job; a re-measured figure or another preset's edit is not."""
+    from vaserender.render.studio import find_studio, load_quality, load_studio
 
-    h = hashlib.sha256(studio_path.read_bytes())
-    for d in scenes_dirs():
-        if (d / QUALITY_FILE).is_file():
-            h.update((d / QUALITY_FILE).read_bytes())
-            break
-    return h.hexdigest()
+    content = {"studio": load_studio(find_studio(spec.studio)).to_dict(),
+               "quality": load_quality(spec.quality).render_settings()}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -79,7 +79,7 @@ class JobSpec:
     ``shard_size``: images per WebDataset shard, unless ``shard_bytes`` (a target size
     of a shard in bytes) is set.
     ``splits``: ``(split name, fraction)`` pairs in :data:`SPLITS` order.
-    ``studio_sha256``: the studio file and quality presets, hashed.
+    ``studio_sha256``: the studio's content and the preset's render settings, hashed.
     """
 
     sources: tuple[Source, ...]

@@ -492,7 +492,7 @@ def test_denoised_standard_is_not_blotchy():
     studio, index, size, _, preset, seed = render_refs.DENOISE_CASE
     vases = render_refs.case_genotypes()
     standard = load_quality(preset)
-    old = dataclasses.replace(standard, sampler="independent", spp=1, focus_spp=0)
+    old = dataclasses.replace(standard, sampler="independent", spp=1)
 
     def flip(quality):
         with Renderer(load_studio(studio), quality, size=size, threads=2) as r:
@@ -500,58 +500,3 @@ def test_denoised_standard_is_not_blotchy():
 
     bound = 0.06
     assert flip(standard) < bound < flip(old)
-
-
-@pytest.mark.parametrize("studio", ["catalogue", "silhouette"])
-def test_focus_window_holds_the_vase_and_is_centred(studio, vases):
-    from vaserender.render.mitsuba import Renderer, focus_window, vase_mesh
-
-    size = 64
-    the_studio = load_studio(studio)
-    with Renderer(the_studio, load_quality("draft"), size=size, threads=2) as r:
-        for i in range(len(vases)):
-            for orientation in ("upright", "inverted"):
-                mesh = vase_mesh(vases, i, orientation=orientation, segments=48, subdivisions=3)
-                x, y, w, h = focus_window(the_studio, mesh.vertices, size)
-                assert 2 * x + w == size  # centred on the axis
-                assert x % 4 == 0 and y % 4 == 0 and w % 4 == 0 and h % 4 == 0  # a sixteenth of 64
-                mask = r.render(vases, i, orientation=orientation, seed=1, aovs=True).aovs["mask"] > 0
-                inside = np.zeros_like(mask)
-                inside[y:y + h, x:x + w] = True
-                assert mask.any() and not (mask & ~inside).any()
-    # A slimmer vase gets a narrower window; one twice as wide, a wider one.
-    mesh = vase_mesh(vases, 0, segments=48, subdivisions=3)
-    slim = mesh.vertices * np.array([0.3, 0.3, 1.0])
-    wide = mesh.vertices * np.array([2.0, 2.0, 1.0])
-    widths = [focus_window(the_studio, v, 512)[2] for v in (slim, mesh.vertices, wide)]
-    assert widths[0] < widths[1] < widths[2]
-
-
-def test_focus_pass_adds_samples_only_inside_its_window(vases):
-    """Without the denoiser the focus pass touches exactly its window, and there the
-    picture comes nearer the converged one; outside it the pixels are the beauty pass's."""
-    from vaserender.render.mitsuba import Renderer, focus_window, vase_mesh
-
-    size = 48
-    studio = load_studio("catalogue")
-    bare = dataclasses.replace(load_quality("standard"), spp=1, focus_spp=0, denoise="none", rr_depth=5)
-    focused = dataclasses.replace(bare, focus_spp=7)
-    mesh = vase_mesh(vases, 1, segments=bare.segments, subdivisions=bare.subdivisions)
-    x, y, w, h = focus_window(studio, mesh.vertices, size)
-    assert w * h < 0.8 * size * size
-    with Renderer(studio, bare, size=size, threads=2) as r:
-        plain = r.render(vases, 1, seed=3).rgba
-    with Renderer(studio, focused, size=size, threads=2) as r:
-        assert r.settings()["focus_spp"] == 7
-        more = r.render(vases, 1, seed=3).rgba
-    with Renderer(studio, bare, size=size, threads=2, spp=256) as r:
-        converged = r.render(vases, 1, seed=11).rgba
-    inside = np.zeros((size, size), bool)
-    inside[y:y + h, x:x + w] = True
-    assert np.array_equal(plain[~inside], more[~inside])
-    assert not np.array_equal(plain[inside], more[inside])
-
-    def error(image):
-        return float(np.mean((image[inside, :3] - converged[inside, :3]) ** 2))
-
-    assert error(more) < 0.5 * error(plain)  # 8 samples against 1: about an eighth

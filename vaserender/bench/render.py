@@ -74,12 +74,9 @@ CANDIDATES: list[tuple[str, dict[str, Any]]] = [
      dict(sampler="orthogonal", spp=49, denoise="high", guide_spp=16, max_depth=8)),
     ("orthogonal 121 spp + OIDN high, guides 16 spp, depth 8",
      dict(sampler="orthogonal", spp=121, denoise="high", guide_spp=16, max_depth=8)),
-    ("multijitter 4 spp + OIDN fast, no focus pass", dict(spp=4, focus_spp=0)),
-    ("multijitter 2 spp + 6 in the focus window", dict(spp=2, focus_spp=6)),
-    ("multijitter 3 spp + 4 in the focus window", dict(spp=3, focus_spp=4)),
-    ("multijitter 3 spp + 5 in the focus window", dict(spp=3, focus_spp=5)),
-    ("multijitter 4 spp + 4 in the focus window", dict(spp=4, focus_spp=4)),
-    ("multijitter 8 spp, no focus pass", dict(spp=8, focus_spp=0)),
+    ("multijitter 4 spp + OIDN fast, guides 4 spp, depth 6", dict(spp=4)),
+    ("multijitter 6 spp + OIDN fast, guides 4 spp, depth 6", dict(spp=6)),
+    ("multijitter 8 spp + OIDN fast, guides 4 spp, depth 6", dict(spp=8)),
 ]
 
 
@@ -139,7 +136,7 @@ def reference_image(
             return Reference(halves=np.load(cached), mask=np.load(cached_mask))
     passes = spp // pass_spp
     # aov_spp too: a flat studio's image is its coverage pass.
-    quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent", focus_spp=0,
+    quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
                                   spp=pass_spp, aov_spp=pass_spp, denoise="none", max_depth=max_depth, rr_depth=5,
                                   segments=REFERENCE_SEGMENTS, subdivisions=REFERENCE_SUBDIVISIONS)
     sums = np.zeros((2, size, size, 4), np.float64)
@@ -501,7 +498,7 @@ def run(
                 entry["candidates"] = {}
                 for label, overrides in CANDIDATES:
                     say(f"{studio}: candidate {label}")
-                    q = dataclasses.replace(base, name="candidate", **{"focus_spp": 0, **overrides})
+                    q = dataclasses.replace(base, name="candidate", **overrides)
                     entry["candidates"][label] = time_preset(the_studio, q, few, size=size, threads=threads,
                                                              out_dir=out_dir, references=refs)
         for i, ref in refs.items():

@@ -293,46 +293,6 @@ def camera_origin(studio: Studio) -> tuple[np.ndarray, np.ndarray]:
     return target + cam.distance * direction, target
 
 
-def focus_window(studio: Studio, vertices: np.ndarray, size: int, *, margin: float = 0.02,
-                 grid: int = 16) -> tuple[int, int, int, int]:
-    """The crop ``(x, y, width, height)`` in pixels that holds the vase's image.
-
-    ``vertices``: ``(V, 3)`` the mesh in model units. The vase is a body of revolution
-    whose axis the camera aims at, so its image is mirror-symmetric about the middle
-    column and the window is centred on it. The projected bounds grow by ``margin``
-    of the side (the contact shadow, anti-aliased edges) and are rounded outwards to
-    ``1 / grid`` of the side, so few distinct windows occur (each compiles once).
-    """
-    origin, target = camera_origin(studio)
-    forward = target - origin
-    forward /= np.linalg.norm(forward)
-    left = np.cross([0.0, 0.0, 1.0], forward)
-    left /= np.linalg.norm(left)
-    up = np.cross(forward, left)
-    p = np.asarray(vertices, np.float64) - origin
-    depth = p @ forward
-    cam = studio.camera
-    if cam.projection == "orthographic":
-        scale = np.full(len(p), cam.frame / 2.0)
-    else:
-        if np.any(depth <= 1e-6):
-            return 0, 0, size, size
-        scale = depth * math.tan(math.radians(cam.fov) / 2.0)
-    across = np.abs(p @ left) / scale
-    rise = (p @ up) / scale
-    step = size / grid
-    pad = margin * 2.0
-    half = min(math.ceil((across.max() + pad) * size / 2.0 / step) * step, size / 2.0)
-    top = max(math.floor((1.0 - rise.max() - pad) * size / 2.0 / step) * step, 0.0)
-    bottom = min(math.ceil((1.0 - rise.min() + pad) * size / 2.0 / step) * step, float(size))
-    x0 = int(round(size / 2.0 - half))
-    y0, y1 = int(round(top)), int(round(bottom))
-    width = int(round(size / 2.0 + half)) - x0
-    if width <= 0 or y1 <= y0:
-        return 0, 0, size, size
-    return x0, y0, width, y1 - y0
-
-
 # --------------------------------------------------------------------------- scene dicts
 
 
@@ -340,8 +300,7 @@ def _rgb(c: tuple[float, float, float], scale: float = 1.0) -> dict[str, Any]:
     return {"type": "rgb", "value": [float(v) * scale for v in c]}
 
 
-def _sensor_dict(mi: Any, studio: Studio, size: int, sampler: str, spp: int,
-                 crop: tuple[int, int, int, int] | None = None) -> dict[str, Any]:
+def _sensor_dict(mi: Any, studio: Studio, size: int, sampler: str, spp: int) -> dict[str, Any]:
     origin, target = camera_origin(studio)
     look = mi.ScalarTransform4f().look_at(origin=origin.tolist(), target=target.tolist(), up=[0, 0, 1])
     film = {
@@ -352,9 +311,6 @@ def _sensor_dict(mi: Any, studio: Studio, size: int, sampler: str, spp: int,
         "pixel_format": "rgba",
         "component_format": "float32",
     }
-    if crop is not None:
-        x, y, w, h = crop
-        film.update(crop_offset_x=x, crop_offset_y=y, crop_width=w, crop_height=h)
     sampler_dict: dict[str, Any] = {"type": sampler, "sample_count": spp}
     cam = studio.camera
     far = max(4.0 * cam.distance, 500.0)
@@ -580,9 +536,6 @@ class Renderer:
         self._mi, self._dr = mi, dr
         self.studio, self.quality, self.size, self.mesh_kind = studio, quality, size, mesh_kind
         self.spp = int(spp or quality.spp)
-        # An spp override (references, benchmarks) means uniform sampling: no focus pass.
-        self.focus_spp = 0 if spp or not studio.shaded else quality.focus_spp
-        self._focus_sensors: dict[tuple[int, int, int, int], Any] = {}
         self.denoise = quality.denoise if denoise is None else denoise
         if not studio.shaded:
             self.denoise = "none"
@@ -622,8 +575,7 @@ class Renderer:
         and images must not differ by which machine or worker made them.
         """
         s = self.quality.settings()
-        s.update(spp=self.spp, focus_spp=self.focus_spp, denoise=self.denoise, size=self.size,
-                 mesh_kind=self.mesh_kind, filter="box")
+        s.update(spp=self.spp, denoise=self.denoise, size=self.size, mesh_kind=self.mesh_kind, filter="box")
         return s
 
     def render(
@@ -664,8 +616,6 @@ class Renderer:
         else:
             self._set_mesh(self._params, arrays)
             out = np.array(mi.render(self._scene, seed=seed), dtype=np.float32)
-            if self.focus_spp:
-                self._add_focus(out, arrays, seed)
             rgb = out[..., :3]
             # Without backdrop geometry (and with emitters hidden) alpha is the vase's coverage.
             mask = out[..., 3]
@@ -727,29 +677,6 @@ class Renderer:
 
     # ---------------------------------------------------------------- internals
 
-    #: Focus sensors kept per window; each distinct window compiles its kernel once.
-    FOCUS_SENSORS = 64
-
-    def _add_focus(self, out: np.ndarray, arrays: MeshArrays, seed: int) -> None:
-        """Average ``focus_spp`` more samples into ``out`` (``(h, w, 4)``, the beauty
-        pass) inside the vase's :func:`focus_window`, weighted by sample count."""
-        mi = self._mi
-        window = focus_window(self.studio, arrays.vertices, self.size)
-        sensor = self._focus_sensors.get(window)
-        if sensor is None:
-            if len(self._focus_sensors) >= self.FOCUS_SENSORS:
-                self._focus_sensors.pop(next(iter(self._focus_sensors)))
-            sensor = mi.load_dict(_sensor_dict(mi, self.studio, self.size, self.quality.sampler, self.focus_spp,
-                                               crop=window))
-            self._focus_sensors[window] = sensor
-        # Another seed, so the focus samples are independent of the beauty pass's.
-        extra = np.array(mi.render(self._scene, sensor=sensor, seed=(seed + 0x9E3779B9) % 2**32), dtype=np.float32)
-        x, y, w, h = window
-        n, m = self.spp, self.focus_spp
-        region = out[y:y + h, x:x + w]
-        region *= np.float32(n / (n + m))
-        region += np.float32(m / (n + m)) * extra
-
     def _set_mesh(self, params: Any, arrays: MeshArrays) -> None:
         mi = self._mi
         params["vase.vertex_positions"] = mi.Float(arrays.vertices.ravel())
@@ -806,7 +733,6 @@ __all__ = [
     "Renderer",
     "RendererUnavailable",
     "check_backend",
-    "focus_window",
     "kernel_log",
     "psnr",
     "render_naive",

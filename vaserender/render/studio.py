@@ -141,10 +141,6 @@ class Quality:
     Attributes:
         sampler: Mitsuba sampler plugin (``orthogonal``, ``multijitter``, ...).
         spp: samples per pixel of the beauty pass.
-        focus_spp: extra samples per pixel in the focus pass, a crop of the frame around
-            the vase (its projected bounds and a margin); 0 for none. The backdrop away
-            from the vase is smooth and denoises clean at a few spp, while the glaze,
-            its highlights and the vase's contact shadow need more.
         max_depth: path depth (4 is indistinguishable from 6 for these studios).
         rr_depth: the path depth from which Russian roulette may end a path (Mitsuba's
             default 5); on a dark backdrop an early start ends most backdrop paths
@@ -165,7 +161,6 @@ class Quality:
     name: str
     sampler: str = "orthogonal"
     spp: int = 16
-    focus_spp: int = 0
     max_depth: int = 4
     rr_depth: int = 5
     denoise: str = "none"
@@ -475,7 +470,6 @@ def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
             name=name,
             sampler=r.choice("sampler", SAMPLERS, "orthogonal"),
             spp=r.integer("spp", 16, high=1 << 16),
-            focus_spp=r.integer("focus_spp", 0, low=0, high=1 << 16),
             max_depth=r.integer("max_depth", 4, low=1, high=64),
             rr_depth=r.integer("rr_depth", 5, low=1, high=64),
             denoise=r.choice("denoise", DENOISE, "none"),

@@ -12,6 +12,7 @@ import json
 import hashlib
 import math
 import os
+import re
 import shutil
 import tempfile
 from importlib.resources import as_file
@@ -29,6 +30,11 @@ if TYPE_CHECKING:
     from vaserender.core.scores import Standardisation, Weights
 
 
+#: ``errno`` values of a write that are the output folder's fault, not the data's: a full disk, a
+#: quota, a file size limit, a read-only or forbidden folder. Every later write would meet them too.
+FOLDER_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM})
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
@@ -41,11 +47,14 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
-        if tmp_path.exists():
-            os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
-            fsync_file(tmp_path)
-        os.replace(tmp_path, path)
+        try:
+            yield tmp_path
+            if tmp_path.exists():
+                os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
+                fsync_file(tmp_path)
+            os.replace(tmp_path, path)
+        except OSError as err:
+            raise _located(err, tmp_path, path) from None
         fsync_dir(path.parent)
     finally:
         if tmp_path.exists():
@@ -110,6 +119,31 @@ def _renamed(err: OSError, path: str | os.PathLike) -> OSError:
     return OSError(err.errno, err.strerror, str(path))
 
 
+def _located(err: OSError, tmp: Path, path: Path) -> OSError:
+    """``err`` naming the output: ``path`` for a failure with no file name (a write into
+    an open file, as on a full disk) or one inside the temporary ``tmp``; ``err`` itself
+    when it names another file."""
+    if isinstance(err.filename, (str, os.PathLike)):
+        name = Path(err.filename)
+        if name != tmp and not name.is_relative_to(tmp):
+            return err
+        bare = OSError(err.errno, err.strerror) if err.errno is not None else OSError(str(err))
+        return os_error_at(bare, path / name.relative_to(tmp))
+    return os_error_at(err, path)
+
+
+def os_error_at(err: OSError, path: str | os.PathLike) -> OSError:
+    """The same failure (errno, cause) naming ``path`` when ``err`` names no file, as a write into
+    an open file does. A library's cause that quotes an errno (pyarrow's ``"Error writing bytes
+    to file. Detail: [errno 28] No space left on device"``) becomes that errno's own words."""
+    if err.filename is not None:
+        return err
+    text = err.strerror or str(err)
+    found = re.search(r"\[errno (\d+)\]", text, flags=re.IGNORECASE)
+    code = err.errno if err.errno is not None else int(found[1]) if found else errno.EIO
+    return OSError(code, os.strerror(code) if found else text, str(path))
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -126,9 +160,12 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     except OSError as err:
         raise _renamed(err, path) from None
     try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
-        fsync_tree(tmp)
+        try:
+            yield tmp
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
+            fsync_tree(tmp)
+        except OSError as err:
+            raise _located(err, tmp, path) from None
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
@@ -451,26 +488,36 @@ def _own_version() -> str:
 
 
 @contextlib.contextmanager
-def staged_files(folder: str | os.PathLike) -> Iterator[Path]:
-    """Yield a hidden staging folder beside ``folder``; on success move its files into ``folder``.
+def staged_files(folder: str | os.PathLike, *, within: bool = False) -> Iterator[Path]:
+    """Yield a hidden staging folder beside ``folder`` (``within``: inside it); on success move
+    its files into ``folder``.
 
     Files already in ``folder`` with other names are left alone; on failure nothing
-    of the staged output remains.
+    of the staged output remains (nor ``folder``, when it was made for the stage).
     """
     folder = Path(folder)
-    _make_folder(folder.parent)
+    made = not folder.exists()
+    _make_folder(folder if within else folder.parent)
     try:
-        stage = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
+        stage = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder if within else folder.parent))
     except OSError as err:
         raise _renamed(err, folder) from None
+    moved = False
     try:
-        yield stage
-        fsync_tree(stage)
+        try:
+            yield stage
+            fsync_tree(stage)
+        except OSError as err:
+            raise _located(err, stage, folder) from None
         folder.mkdir(exist_ok=True)
         for item in sorted(stage.iterdir()):
             os.replace(item, folder / item.name)
+        moved = True
         fsync_dir(folder)
         fsync_dir(folder.parent)
     finally:
         if stage.exists():
             shutil.rmtree(stage)
+        if made and within and not moved:
+            with contextlib.suppress(OSError):
+                folder.rmdir()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from vaserender.cli.common import UsageError
+from vaserender.cli.common import UsageError, os_error_message
 
 FORMATS = ("stl", "ply", "obj", "glb")
 _SAFE_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$")
@@ -105,7 +105,7 @@ def mesh(file: Path, output: Path, printable: bool, fmt: str, kind: str, height_
                         f"{len(failures)} of {n} solids failed the check (nothing written):\n  " + "\n  ".join(failures)
                     )
     except OSError as err:
-        raise UsageError(f"cannot write to {output} ({err.strerror or err})") from None
+        raise UsageError(f"cannot write the meshes: {os_error_message(err)}") from None
     what = "printable solids" if printable else f"{kind} meshes"
     click.echo(f"wrote {n} {what} ({fmt}) to {output}")
     if printable:

@@ -64,7 +64,7 @@ def render(file: Path, output: Path, studio: str, quality: str, size: int, exr: 
       vaserender sample -n 10 --seed 1 -o outputs/vases.jsonl
       vaserender render outputs/vases.jsonl -o outputs/images --studio thesis --quality draft --size 256
     """
-    from vaserender.io import read_genotypes, write_json
+    from vaserender.io import FOLDER_ERRNOS, read_genotypes, staged_files, write_json
     from vaserender.render.pipeline import job_vases
     from vaserender.render.studio import load_quality, load_studio, size_warning
 
@@ -100,23 +100,27 @@ def render(file: Path, output: Path, studio: str, quality: str, size: int, exr: 
         TextColumn("failed {task.fields[failed]}"), TextColumn("{task.fields[rate]}"),
         TimeElapsedColumn(), TimeRemainingColumn(),
     )
-    with renderer, Progress(*columns, console=Console(stderr=True)) as progress:
+    # Staged inside the output folder: the images and render.json appear together, or (a full disk) not at all.
+    with renderer, Progress(*columns, console=Console(stderr=True)) as progress, \
+            staged_files(output, within=True) as stage:
         task = progress.add_task("render", total=total, failed=0, rate="")
-        images = render_to_files(renderer_function(renderer), vases, output, orientations=wanted, exr=exr)
+        images = render_to_files(renderer_function(renderer), vases, stage, orientations=wanted, exr=exr)
         for done, image in enumerate(images, start=1):
             entry = {"id": image.vase.vase_id, "orientation": image.orientation, "seed": image.seed}
+            if isinstance(image.error, OSError) and image.error.errno in FOLDER_ERRNOS:
+                images.close()
+                raise image.error  # every later image would meet it too
             if image.error is None:
                 written.append({**entry, "files": {f.path: f.sha256 for f in image.files}})
             else:
                 failed.append({**entry, "error": f"{type(image.error).__name__}: {image.error}"})
             rate = done / max(time.perf_counter() - start, 1e-9)
             progress.update(task, advance=1, failed=len(failed), rate=f"{rate:.2f} img/s")
-
-    write_json(output / "render.json", {
-        "file": str(file), "studio": the_studio.to_dict(), "studio_digest": the_studio.digest(),
-        "quality": renderer.settings(), "seed": seed, "software": renderer.versions,
-        "images": written, "failed": failed,
-    })
+        write_json(stage / "render.json", {
+            "file": str(file), "studio": the_studio.to_dict(), "studio_digest": the_studio.digest(),
+            "quality": renderer.settings(), "seed": seed, "software": renderer.versions,
+            "images": written, "failed": failed,
+        })
     elapsed = time.perf_counter() - start
     click.echo(f"wrote {len(written)} images of {len(vases)} vases to {output} "
                f"({elapsed:.1f} s, {elapsed / max(total, 1):.2f} s/image)")

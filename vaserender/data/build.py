@@ -127,8 +127,11 @@ class _Log:
         self.path = path
 
     def __call__(self, message: str) -> None:
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(time.strftime("%Y-%m-%dT%H:%M:%S ") + message + "\n")
+        try:
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(time.strftime("%Y-%m-%dT%H:%M:%S ") + message + "\n")
+        except OSError as err:
+            raise io.os_error_at(err, self.path) from None
 
 
 def folder_job(job_file: Path) -> JobSpec:
@@ -338,6 +341,15 @@ def build(
                 log(message)
             stack.close()  # stops the workers, then releases the lock
             raise Stopped(message, signal=int(signum)) from None
+        except OSError as err:
+            if not logs:
+                raise  # nothing written yet: the folder itself is at fault
+            err = io.os_error_at(err, root)  # a full disk, a quota, a folder made read-only
+            message = (f"{err.filename}: {err.strerror}; fix that, then run the same command again to resume "
+                       "(the items done so far are kept)")
+            with contextlib.suppress(OSError):
+                logs[0](f"stopped: {message}")
+            raise FarmError(message) from None
 
 
 def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *, base: Path, workers: int,

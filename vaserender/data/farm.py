@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
 from vaserender.errors import FarmError, SetupError, WorkerStartError
-from vaserender.io import inside, write_json
+from vaserender.io import FOLDER_ERRNOS, inside, os_error_at, write_json
 from vaserender.data.formats import item_files
 from vaserender.data.job import Item
 from vaserender.render.pipeline import RenderFunction, Vase, render_to_files, renderer_function
@@ -415,7 +415,8 @@ def run_items(
     items it held. A worker process that dies breaks the pool: the pool is restarted
     and every item it held counts one failed attempt. A worker that cannot build its
     renderer, or ``stall_seconds`` (> 0) with no item finished, raises
-    :class:`~vaserender.errors.FarmError`.
+    :class:`~vaserender.errors.FarmError`; an item's ``OSError`` of
+    :data:`~vaserender.io.FOLDER_ERRNOS` is raised (every item would meet it).
     """
     start = time.perf_counter()
     last_progress = time.monotonic()
@@ -468,6 +469,10 @@ def run_items(
                     raise FarmError(str(err)) from None
                 except FarmError:
                     raise
+                except OSError as err:
+                    if err.errno in FOLDER_ERRNOS:
+                        raise  # every item would meet it: the build stops, to be resumed
+                    failure(item, "".join(traceback.format_exception_only(type(err), err)).strip())
                 except Exception as err:  # noqa: BLE001 - any item error is recorded and retried
                     failure(item, "".join(traceback.format_exception_only(type(err), err)).strip())
                 else:
@@ -485,8 +490,11 @@ def run_items(
 
 def append_line(path: Path, record: dict[str, Any]) -> None:
     """Append one JSON line and make it durable (the ledger and failure list)."""
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(json.dumps(record, sort_keys=True) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+    try:
+        with open(path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record, sort_keys=True) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as err:
+        raise os_error_at(err, path) from None
 

@@ -321,6 +321,9 @@ def survey_cases(world_rows: list[list[str]]) -> list[Case]:
 
 def read_only_cases() -> list[Case]:
     ro = "{d}/ro"
+    map_elites = ("evolve", "--method", "map-elites", "--iterations", "1", "--emitters", "1", "--batch-size", "4",
+                  "--seed", "1")
+    render = ("render", "{w}/good.jsonl", "--quality", "draft", "--size", "32", "--threads", "1", "-o")
     return [
         Case(name="ro-sample", args=("sample", "-n", "2", "--seed", "1", "-o", f"{ro}/v.jsonl"), read_only="ro", names="ro/v.jsonl"),
         Case(name="ro-measure", args=("measure", "{w}/good.jsonl", "-o", f"{ro}/m.jsonl"), read_only="ro", names="ro/m.jsonl"),
@@ -334,6 +337,31 @@ def read_only_cases() -> list[Case]:
         Case(name="ro-fit-plot", args=("weights", "fit", "{w}/results", "-o", "{d}/w.json", "--plot", f"{ro}/p.png"),
              files={"w.json": b'{"smoothness": 1.0}'}, keep="w.json", read_only="ro",
              names="ro/p.png"),
+        Case(name="ro-fit", args=("weights", "fit", "{w}/results", "-o", f"{ro}/w.json"), read_only="ro",
+             names="ro/w.json"),
+        Case(name="ro-select", args=("select", "{w}/good.jsonl", "--weights", "final", "-k", "2", "-o", f"{ro}/s.jsonl"),
+             read_only="ro", names="ro/s.jsonl"),
+        Case(name="ro-select-sheet", args=("select", "{w}/good.jsonl", "--weights", "final", "-k", "2", "-o",
+                                           "{d}/s.jsonl", "--sheet", f"{ro}/s.png"), keep="s.jsonl", read_only="ro",
+             names="ro/s.png"),
+        Case(name="ro-calibrate", args=("calibrate", "-n", "1000", "-o", f"{ro}/c.json"), read_only="ro",
+             names="ro/c.json"),
+        Case(name="ro-map-elites", args=(*map_elites, "-o", f"{ro}/a.jsonl"), read_only="ro", names="ro/a"),
+        Case(name="ro-map-elites-plot", args=(*map_elites, "-o", "{d}/a.jsonl", "--plot", f"{ro}/a.png"),
+             keep="a.jsonl", read_only="ro", names="ro/a.png"),
+        Case(name="ro-mesh", args=("mesh", "{w}/good.jsonl", "-o", f"{ro}/meshes"), read_only="ro", names="ro"),
+        Case(name="ro-mesh-into", args=("mesh", "{w}/good.jsonl", "-o", ro), read_only="ro",
+             names="ro: Permission denied"),
+        Case(name="ro-render", args=(*render, f"{ro}/images"), read_only="ro", names="ro/images"),
+        Case(name="ro-render-into", args=(*render, ro), read_only="ro", names="ro"),
+        Case(name="ro-ingest", args=("survey", "ingest", "{w}/P0.csv", "--kit", "{w}/kit", "-o", f"{ro}/results"),
+             read_only="ro", names="ro/results"),
+        Case(name="ro-reproduce", args=("reproduce", "--quick", "-o", f"{ro}/r.json"), read_only="ro",
+             names="ro/r.json"),
+        Case(name="ro-reproduce-sheets", args=("reproduce", "--quick", "--sheets", f"{ro}/sheets"), read_only="ro",
+             names="ro/sheets"),
+        Case(name="ro-bench-sheets", args=("bench", "diversity", "--seeds", "1", "--generations", "2", "-k", "2",
+                                           "--sheets", f"{ro}/sheets"), read_only="ro", names="ro/sheets"),
     ]
 
 

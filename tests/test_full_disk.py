@@ -77,6 +77,9 @@ CASES = [
     DiskCase(name="weights-fit", args=("weights", "fit", "{w}/results", "-o", "{d}/out/w.json"), output="out/w.json"),
     DiskCase(name="weights-fit-plot", args=("weights", "fit", "{w}/results", "-o", "{d}/out/w.json", "--plot",
                                             "{d}/out/w.png"), output="out/w"),
+    DiskCase(name="reproduce", args=("reproduce", "--quick", "-o", "{d}/out/r.json"), output="out/r.json"),
+    DiskCase(name="reproduce-sheets", args=("reproduce", "--quick", "--sheets", "{d}/out/sheets"),
+             output="out/sheets"),
     DiskCase(name="bench-diversity-sheets", args=("bench", "diversity", "--seeds", "1", "--generations", "2", "-k", "2",
                                                   "--sheets", "{d}/out/sheets"), output="out/sheets"),
 ]
@@ -125,7 +128,8 @@ def test_every_writing_command_is_covered():
     commands = {" ".join(case.args[:2]) if case.args[0] in ("dataset", "survey", "weights", "bench") else case.args[0]
                 for case in CASES}
     assert commands >= {"sample", "measure", "evolve", "select", "calibrate", "mesh", "render", "dataset build",
-                        "survey kit", "survey simulate", "survey ingest", "weights fit", "bench diversity"}
+                        "survey kit", "survey simulate", "survey ingest", "weights fit", "reproduce",
+                        "bench diversity"}
     assert len({case.name for case in CASES}) == len(CASES)
 
 

@@ -498,6 +498,8 @@ def staged_files(folder: str | os.PathLike, *, within: bool = False) -> Iterator
     folder = Path(folder)
     made = not folder.exists()
     _make_folder(folder if within else folder.parent)
+    if folder.is_dir() and not os.access(folder, os.W_OK | os.X_OK):  # found now, not after the work
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(folder))
     try:
         stage = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder if within else folder.parent))
     except OSError as err:
@@ -511,7 +513,10 @@ def staged_files(folder: str | os.PathLike, *, within: bool = False) -> Iterator
             raise _located(err, stage, folder) from None
         folder.mkdir(exist_ok=True)
         for item in sorted(stage.iterdir()):
-            os.replace(item, folder / item.name)
+            try:
+                os.replace(item, folder / item.name)
+            except OSError as err:
+                raise OSError(err.errno, err.strerror, str(folder / item.name)) from None
         moved = True
         fsync_dir(folder)
         fsync_dir(folder.parent)

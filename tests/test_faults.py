@@ -394,6 +394,56 @@ def test_dask_losing_every_worker_or_the_scheduler_is_one_error_then_resumes(tmp
     assert report.reused >= 2 and verify(folder) == []
 
 
+#: BUILD_SCRIPT on the Dask scheduler at sys.argv[3], exiting as the command line does.
+DASK_BUILD_SCRIPT = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    import click
+    from vaserender.data.build import build, load_spec
+    from vaserender.cli.common import error_boundary
+    out, count = Path(sys.argv[1]), int(sys.argv[2])
+    spec = load_spec(None, {"seed": 3, "quality": "draft", "size": 32,
+                            "sources": [{"kind": "random", "count": count}]}, base=out.parent)
+    try:
+        with error_boundary("test build"):
+            build(spec, out, base=out.parent, renderer="farm_doubles:silhouette_renderer", progress=False,
+                  scheduler=sys.argv[3])
+    except click.exceptions.Exit as stop:
+        sys.exit(stop.exit_code)
+""")
+
+
+def test_a_dask_task_outliving_its_stopped_driver_writes_nothing_into_the_folder(tmp_path):
+    """SIGTERM stops the driver, not a task already running on a Dask worker: that task
+    may only write into its own staging folder, which the next build removes."""
+    from distributed import LocalCluster
+
+    folder = tmp_path / "ds"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      env={"VASERENDER_TEST_SLOW": "1"}) as cluster:  # an item takes 2 s
+        proc = subprocess.Popen([sys.executable, "-c", DASK_BUILD_SCRIPT, str(folder), "4", cluster.scheduler_address],
+                                env=env(), start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        wait_for_items(folder, 1, proc)  # the worker is rendering the next item
+        os.kill(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 143, err
+        left = tree(folder)  # what the stopped build left; its lock is free now
+        deadline = time.time() + 60
+        while not [rel for rel in tree(folder) - left if rel.endswith("_inverted.png")]:  # the task's last image
+            assert time.time() < deadline, sorted(tree(folder) - left)
+            time.sleep(0.05)
+        time.sleep(1)  # the task's last steps after its last image
+        late = sorted(tree(folder) - left)
+        assert late and all(rel.split("/")[0].startswith(".item-") for rel in late), late
+    for out in (folder, tmp_path / "clean"):  # the resume, then a clean build
+        run = subprocess.run([sys.executable, "-c", BUILD_SCRIPT, str(out), "4"], env=env(), capture_output=True,
+                             text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+    assert not [rel for rel in tree(folder) if rel.startswith(".item-")]  # the resume removed the task's leftovers
+    assert dataset_bytes(folder) == dataset_bytes(tmp_path / "clean") and verify(folder) == []
+
+
 def test_locating_an_error_leaves_the_original_alone_once_dask_is_imported():
     import distributed  # noqa: F401 - installs tblib's pickling of exceptions, which changes copy.copy
 

@@ -54,7 +54,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
                 fsync_file(tmp_path)
             os.replace(tmp_path, path)
         except OSError as err:
-            raise _located(err, tmp_path, path) from None
+            raise relocated_error(err, tmp_path, path) from None
         fsync_dir(path.parent)
     finally:
         if tmp_path.exists():
@@ -119,10 +119,10 @@ def _renamed(err: OSError, path: str | os.PathLike) -> OSError:
     return OSError(err.errno, err.strerror, str(path))
 
 
-def _located(err: OSError, tmp: Path, path: Path) -> OSError:
-    """``err`` naming the output: ``path`` for a failure with no file name (a write into
-    an open file, as on a full disk) or one inside the temporary ``tmp``; ``err`` itself
-    when it names another file."""
+def relocated_error(err: OSError, tmp: Path, path: Path) -> OSError:
+    """``err`` naming the output rather than its temporary stand-in ``tmp`` (a file or a
+    folder): ``path`` (or the file under it) for a failure inside ``tmp`` or with no file
+    name (a write into an open file, as on a full disk); ``err`` itself when it names another file."""
     if isinstance(err.filename, (str, os.PathLike)):
         name = Path(err.filename)
         if name != tmp and not name.is_relative_to(tmp):
@@ -165,7 +165,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
             os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
             fsync_tree(tmp)
         except OSError as err:
-            raise _located(err, tmp, path) from None
+            raise relocated_error(err, tmp, path) from None
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
@@ -510,7 +510,7 @@ def staged_files(folder: str | os.PathLike, *, within: bool = False) -> Iterator
             yield stage
             fsync_tree(stage)
         except OSError as err:
-            raise _located(err, stage, folder) from None
+            raise relocated_error(err, stage, folder) from None
         folder.mkdir(exist_ok=True)
         for item in sorted(stage.iterdir()):
             try:

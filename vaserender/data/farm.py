@@ -1,9 +1,11 @@
 """The render farm: workers that render items, and the driver loop that feeds them.
 
 Each worker process keeps one long-lived renderer (one scene per studio and quality)
-and writes an item's images under temporary names, renames them, and writes the
-item's sidecar (its files' checksums) last: a sidecar marks the item done. Only the
-driver appends to the ledger. Executors: embedded worker processes (the default, no
+and writes an item's images into a hidden staging folder; the driver moves them into
+place and writes the item's sidecar (its files' checksums) last: a sidecar marks the
+item done. Only the driver, which holds the folder's lock, writes the folder's own
+names (images, sidecars, the ledger), so a Dask task still running after its driver
+was stopped cannot write into a folder that is no longer its build's. Executors: embedded worker processes (the default, no
 servers) or a Dask distributed cluster (``tcp://host:port``).
 
 Faults end the build with a :class:`~vaserender.errors.FarmError` (one line, with how to
@@ -19,8 +21,10 @@ import importlib
 import json
 import os
 import re
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -32,7 +36,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
 from vaserender.errors import FarmError, SetupError, WorkerStartError
-from vaserender.io import FOLDER_ERRNOS, inside, os_error_at, write_json
+from vaserender.io import FOLDER_ERRNOS, fsync_dir, inside, os_error_at, relocated_error, write_json
 from vaserender.data.formats import item_files
 from vaserender.data.job import Item
 from vaserender.render.pipeline import RenderFunction, Vase, render_to_files, renderer_function
@@ -108,11 +112,15 @@ class Worker:
         return os.getpid()
 
     def run(self, item: Item, root: str) -> dict[str, Any]:
-        """Render both orientations of ``item`` into ``root``; returns the sidecar and timings.
+        """Render both orientations of ``item`` into a staging folder of ``root``; returns its
+        name, the files' checksums and timings.
 
         The images go through :func:`~vaserender.render.pipeline.render_to_files` (the
-        upright image is written while the inverted one renders); the sidecar is written
-        once every file is on disk. An image that fails fails the item.
+        upright image is written while the inverted one renders) into a hidden folder
+        ``.item-<index>.*.tmp``; only the driver, which holds the dataset folder, moves
+        them into place (:func:`commit_item`). So a task that outlives its driver (a Dask
+        worker cannot stop a running task) writes nothing a later build would take for its
+        own, and the next build removes what it left. An image that fails fails the item.
         """
         base = Path(root)
         wanted = [name for name, on in (("exr", self.settings.exr), ("aov-png", self.settings.aov_png)) if on]
@@ -122,21 +130,40 @@ class Worker:
         render = self._renderer()
         vase = Vase(index=item.index, vase_id=item.vase_id, genotype=item.genotypes(), seeds=item.seeds,
                     folder=item.split)
-        start = time.perf_counter()
-        outcomes = list(render_to_files(render, [vase], base, exr=self.settings.exr, exr_folder=AOV_DIR,
-                                        aov_png=self.settings.aov_png))
-        seconds = time.perf_counter() - start
-        files = {f.path: f.sha256 for outcome in outcomes for f in outcome.files}
-        errors = [outcome.error for outcome in outcomes if outcome.error is not None]
-        if errors or sorted(files) != sorted(expected):
-            remove_item_files(base, item)  # a failed item leaves nothing behind
+        stage = Path(tempfile.mkdtemp(prefix=f".item-{item.index:07d}.", suffix=".tmp", dir=base))
+        try:
+            start = time.perf_counter()
+            outcomes = list(render_to_files(render, [vase], stage, exr=self.settings.exr, exr_folder=AOV_DIR,
+                                            aov_png=self.settings.aov_png))
+            seconds = time.perf_counter() - start
+            files = {f.path: f.sha256 for outcome in outcomes for f in outcome.files}
+            errors = [outcome.error for outcome in outcomes if outcome.error is not None]
             if errors:
-                raise errors[0]
-            raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {sorted(expected)}")
-        sidecar = {"index": item.index, "vase_id": item.vase_id, "files": files}
-        write_json(sidecar_path(base, item.index), sidecar)
+                raise relocated_error(errors[0], stage, base) if isinstance(errors[0], OSError) else errors[0]
+            if sorted(files) != sorted(expected):
+                raise RuntimeError(f"item {item.index} wrote {sorted(files)}, not the job's {sorted(expected)}")
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)  # a failed item leaves nothing behind
+            raise
         self._items += 1
-        return {**sidecar, "render_seconds": seconds, "worker": os.getpid()}
+        return {"index": item.index, "vase_id": item.vase_id, "files": files, "stage": stage.name,
+                "render_seconds": seconds, "worker": os.getpid()}
+
+
+def commit_item(root: Path, result: dict[str, Any]) -> dict[str, Any]:
+    """Move a finished item's staged files into ``root`` and write its sidecar (which marks
+    it done); returns the sidecar. Only the build that holds ``root`` calls this."""
+    stage = inside(root, result["stage"])
+    for rel in result["files"]:
+        target = inside(root, rel)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(stage / rel, target)
+    for folder in sorted({inside(root, rel).parent for rel in result["files"]}):
+        fsync_dir(folder)
+    shutil.rmtree(stage, ignore_errors=True)
+    sidecar = {"index": result["index"], "vase_id": result["vase_id"], "files": result["files"]}
+    write_json(sidecar_path(root, result["index"]), sidecar)
+    return sidecar
 
 
 def remove_item_files(root: Path, item: Item) -> None:
@@ -151,6 +178,7 @@ def remove_item_files(root: Path, item: Item) -> None:
 
 class Executor(Protocol):
     capacity: int
+    root: str  # the dataset folder, as the workers see it
 
     def submit(self, item: Item) -> Any: ...
     def wait_any(self, handles: Iterable[Any], timeout: float) -> set[Any]: ...
@@ -435,6 +463,7 @@ def run_items(
             on_failed(item, error, attempts[item.index])
 
     def finished(item: Item, result: dict[str, Any]) -> None:
+        result = {**result, **commit_item(Path(executor.root), result)}
         result["attempts"] = attempts.get(item.index, 0) + 1
         done.append(result)
         on_done(result)

@@ -6,9 +6,10 @@ and no partial output (the output does not exist afterwards, or an existing outp
 byte-identical to before). Read-only outputs run in a child process that has given up
 root's permission override.
 
-Measured: 154 inputs tried; 154 clean errors, no traceback (a case that still failed would be
-marked in KNOWN). The code before the fault work (184ba3b), on the same 154: 97 clean, 23
-tracebacks, 15 exit 0, 19 with an unclear message or partial output.
+Measured: 168 inputs tried (21 of them read-only outputs, one per writing command or more);
+168 clean errors, no traceback (a case that still failed would be marked in KNOWN). The code
+before the fault work (184ba3b), on the first 154: 97 clean, 23 tracebacks, 15 exit 0, 19 with
+an unclear message or partial output. A full disk per command: tests/test_full_disk.py.
 """
 
 from __future__ import annotations

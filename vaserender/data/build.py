@@ -376,6 +376,7 @@ def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *
         raise JobError("the job has no vases")
 
     held = stack.enter_context(hold_folder(root, wait=wait))
+    stack.callback(_remove_temporaries, root)  # once the workers are stopped, while the folder is still held
     resuming = prepare_folder(root, spec, len(items), expansion.provenance)
     log = _Log(root / LOG)
     logs.append(log)
@@ -415,7 +416,7 @@ def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *
             bar.advance(done=True)
 
         def on_failed(item: Item, error: str, attempts: int) -> None:
-            remove_item_files(root, item)  # a worker that died mid-item may have left one image
+            remove_item_files(root, item)  # files an earlier build left for it (workers write only staging folders)
             record = {"index": item.index, "vase_id": item.vase_id, "error": error, "attempts": attempts}
             append_line(root / FAILED, record)
             append_line(root / LEDGER, {**record, "status": "failed"})

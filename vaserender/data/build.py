@@ -123,8 +123,11 @@ class _Log:
         self.path = path
 
     def __call__(self, message: str) -> None:
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(time.strftime("%Y-%m-%dT%H:%M:%S ") + message + "\n")
+        try:
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(time.strftime("%Y-%m-%dT%H:%M:%S ") + message + "\n")
+        except OSError as err:
+            raise io.os_error_at(err, self.path) from None
 
 
 def folder_job(job_file: Path) -> JobSpec:
@@ -334,6 +337,15 @@ def build(
                 log(message)
             stack.close()  # stops the workers, then releases the lock
             raise Stopped(message, signal=int(signum)) from None
+        except OSError as err:
+            if not logs:
+                raise  # nothing written yet: the folder itself is at fault
+            err = io.os_error_at(err, root)  # a full disk, a quota, a folder made read-only
+            message = (f"{err.filename}: {err.strerror}; fix that, then run the same command again to resume "
+                       "(the items done so far are kept)")
+            with contextlib.suppress(OSError):
+                logs[0](f"stopped: {message}")
+            raise FarmError(message) from None
 
 
 def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *, base: Path, workers: int,
@@ -360,6 +372,7 @@ def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *
         raise JobError("the job has no vases")
 
     held = stack.enter_context(hold_folder(root, wait=wait))
+    stack.callback(_remove_temporaries, root)  # once the workers are stopped, while the folder is still held
     resuming = prepare_folder(root, spec, len(items), expansion.provenance)
     log = _Log(root / LOG)
     logs.append(log)
@@ -399,7 +412,7 @@ def _build(spec: JobSpec, root: Path, stack: contextlib.ExitStack, logs: list, *
             bar.advance(done=True)
 
         def on_failed(item: Item, error: str, attempts: int) -> None:
-            remove_item_files(root, item)  # a worker that died mid-item may have left one image
+            remove_item_files(root, item)  # files an earlier build left for it (workers write only staging folders)
             record = {"index": item.index, "vase_id": item.vase_id, "error": error, "attempts": attempts}
             append_line(root / FAILED, record)
             append_line(root / LEDGER, {**record, "status": "failed"})

@@ -58,6 +58,8 @@ CASES = [
                                   "--sheet", "{d}/out/s.png"), output="out/s"),
     DiskCase(name="calibrate", args=("calibrate", "-n", "1000", "-o", "{d}/out/c.json"), output="out/c.json"),
     DiskCase(name="mesh", args=("mesh", "{w}/good.jsonl", "-o", "{d}/out/meshes"), output="out/meshes"),
+    DiskCase(name="mesh-some-meshes", args=("mesh", "{w}/good.jsonl", "-o", "{d}/out/meshes"), output="out/meshes",
+             among="*.stl"),
     DiskCase(name="mesh-printable", args=("mesh", "{w}/good.jsonl", "--printable", "--segments", "32", "-o",
                                           "{d}/out/solids"), output="out/solids"),
     DiskCase(name="render", args=("render", "{w}/good.jsonl", "--quality", "draft", "--size", "32", "--threads", "1",
@@ -170,3 +172,23 @@ def test_a_full_disk_is_a_clean_error_that_keeps_the_earlier_output(case, world,
     assert resumed.returncode == 0, resumed.stderr
     assert (folder / case.output / "checksums.sha256").read_bytes() == (
         clean / case.output / "checksums.sha256").read_bytes()
+
+
+def test_a_table_write_on_a_full_disk_names_its_file(tmp_path):
+    """pyarrow writes into an open file, whose errors name no file: the table is named."""
+    code = """
+import sys
+from pathlib import Path
+from vaserender.data.formats import write_parquet
+from vaserender.data.schema import Column, Value
+folder = Path(sys.argv[1])
+column = Column(name="note", type=Value(dtype="string"), description="filler")
+try:
+    write_parquet(folder / "big.parquet", [{"note": f"row {i} " * 40} for i in range(4000)], [column], labels="")
+except OSError as err:
+    print(err.filename)
+"""
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=120,
+                          preexec_fn=file_limit(20_000), env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(tmp_path / "big.parquet")

@@ -190,6 +190,15 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+def write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` in place (for files inside a staging folder, which is
+    renamed whole); a failure names ``path``, even one inside the open file."""
+    try:
+        Path(path).write_bytes(data)
+    except OSError as err:
+        raise os_error_at(err, path) from None
+
+
 def write_text(path: str | os.PathLike, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")

@@ -52,7 +52,7 @@ def mesh(file: Path, output: Path, printable: bool, fmt: str, kind: str, height_
 
     import numpy as np
 
-    from vaserender.io import read_genotypes, staged_files, to_jsonable
+    from vaserender.io import read_genotypes, staged_files, to_jsonable, write_bytes
     from vaserender.geometry.mesh import MeshError, printable_mesh, render_mesh
     from vaserender.geometry.checks import report
 
@@ -85,9 +85,8 @@ def mesh(file: Path, output: Path, printable: bool, fmt: str, kind: str, height_
                             warned += bool(rep["warnings"])
                             if rep["problems"]:
                                 failures.append(f"{gid}: " + "; ".join(rep["problems"]))
-                            (stage / f"{gid}.json").write_text(
-                                json.dumps(to_jsonable(rep), indent=2, allow_nan=False) + "\n", encoding="utf-8"
-                            )
+                            text = json.dumps(to_jsonable(rep), indent=2, allow_nan=False) + "\n"
+                            write_bytes(stage / f"{gid}.json", text.encode("utf-8"))
                             out_mesh = solid.mesh
                             if fmt == "glb":
                                 out_mesh = out_mesh.copy()
@@ -99,7 +98,7 @@ def mesh(file: Path, output: Path, printable: bool, fmt: str, kind: str, height_
                     data = out_mesh.export(file_type=fmt)
                     if isinstance(data, str):
                         data = data.encode("utf-8")
-                    (stage / f"{gid}.{fmt}").write_bytes(data)
+                    write_bytes(stage / f"{gid}.{fmt}", data)
                 if check and failures:
                     raise UsageError(
                         f"{len(failures)} of {n} solids failed the check (nothing written):\n  " + "\n  ".join(failures)

@@ -41,6 +41,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from vaserender.errors import JobError
+from vaserender.io import os_error_at
 from vaserender.data.job import SPLITS, Item, JobSpec, aov_path, image_path
 from vaserender.data.schema import Column, ImagePath, Value, arrow_table, image_columns, vase_columns
 from vaserender.render.images import AOV_PNG_FOLDER, DEPTH_PNG_LEVELS_PER_UNIT, aov_png_names
@@ -108,7 +109,11 @@ def table_columns(spec: JobSpec, tables: Tables) -> tuple[list[Column], list[Col
 def write_parquet(path: Path, rows: list[dict], columns: list[Column], *, labels: str) -> None:
     import pyarrow.parquet as pq
 
-    pq.write_table(arrow_table(rows, columns, labels=labels), path, compression="zstd")
+    table = arrow_table(rows, columns, labels=labels)
+    try:
+        pq.write_table(table, path, compression="zstd")
+    except OSError as err:
+        raise os_error_at(err, path) from None  # a write into an open file names no file
 
 
 def typed_rows(rows: list[dict], columns: list[Column]) -> list[dict]:
@@ -256,11 +261,15 @@ def _write_shards(out: Path, root: Path, spec: JobSpec, tables: Tables) -> None:
             shards[-1].append(sample)
             size += nbytes
         for number, samples in enumerate(shards):
-            with tarfile.open(out / shard_name(split, number), "w", format=tarfile.USTAR_FORMAT) as tar:
-                for name, data in (f for sample in samples for f in sample):
-                    info = tarfile.TarInfo(name)
-                    info.size, info.mtime, info.mode = len(data), 0, 0o644
-                    tar.addfile(info, _io.BytesIO(data))
+            path = out / shard_name(split, number)
+            try:
+                with tarfile.open(path, "w", format=tarfile.USTAR_FORMAT) as tar:
+                    for name, data in (f for sample in samples for f in sample):
+                        info = tarfile.TarInfo(name)
+                        info.size, info.mtime, info.mode = len(data), 0, 0o644
+                        tar.addfile(info, _io.BytesIO(data))
+            except OSError as err:
+                raise os_error_at(err, path) from None
 
 
 def _expected_members(rows: list[dict]) -> set[str]:

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import click
 
-from vaserender.errors import ParameterError
 from vaserender.cli.outputs import check_sheets_folder, write_sheets
-from vaserender.cli.common import UsageError, int_list, name_list
+from vaserender.cli.common import int_list, name_list
 
 #: The GA baselines, as in :data:`vaserender.bench.diversity.BASELINES` (kept here so
 #: that ``--help`` needs no numerical imports).
@@ -46,10 +45,7 @@ def diversity(seeds: str, count: int, threshold: float, generations: int, emitte
     if descriptors is not None:
         options["descriptors"] = name_list(descriptors)
     baselines = baselines or BASELINES
-    try:
-        check_inputs(seeds=seed_list, count=count, generations=generations, map_elites=options, baselines=baselines)
-    except ParameterError as err:
-        raise UsageError(str(err)) from None
+    check_inputs(seeds=seed_list, count=count, generations=generations, map_elites=options, baselines=baselines)
     if sheets is not None:
         check_sheets_folder(sheets)
     report, pictures = bench_diversity(seeds=seed_list, count=count, threshold=threshold, generations=generations,

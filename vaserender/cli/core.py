@@ -6,7 +6,6 @@ from pathlib import Path
 
 import click
 
-from vaserender.errors import ParameterError
 from vaserender.cli.common import UsageError, int_list, name_list
 from vaserender.cli.outputs import check_output, check_png, run_record_path, write_rows_and_picture
 
@@ -162,10 +161,7 @@ def evolve(method, weights_spec, seed, initial, standardisation, output, descrip
     weights = io.load_weights(weights_spec or ("first" if method == "first" else "final"))
     table = io.load_standardisation(standardisation)
     initial_ids, initial_genotypes = io.read_genotypes(initial) if initial else (None, None)
-    try:
-        params = EvolutionParams(method=method, **options)
-    except ParameterError as err:
-        raise UsageError(str(err)) from None
+    params = EvolutionParams(method=method, **options)
     if initial_genotypes is not None and len(initial_genotypes) != params.population:
         raise UsageError(f"{initial}: holds {len(initial_genotypes)} vases but --population is {params.population}")
     run = ga_run(seed, params=params, weights=weights, standardisation=table, initial=initial_genotypes)
@@ -211,12 +207,9 @@ def _evolve_map_elites(*, weights_spec, seed, initial, standardisation, output, 
         kwargs["descriptors"] = name_list(qd_options["descriptors"])
     if qd_options["cells"] is not None:
         kwargs["cells"] = int_list(qd_options["cells"], "--cells")
-    try:
-        params = MapElitesParams(flip=options["flip"], orientation_flip=options["orientation_flip"], **kwargs)
-        draw = EvolutionParams(method="final", few_points_base=options["few_points_base"],
-                               few_points_spread=options["few_points_spread"])
-    except ParameterError as err:
-        raise UsageError(str(err)) from None
+    params = MapElitesParams(flip=options["flip"], orientation_flip=options["orientation_flip"], **kwargs)
+    draw = EvolutionParams(method="final", few_points_base=options["few_points_base"],
+                           few_points_spread=options["few_points_spread"])
     weights = io.load_weights(weights_spec or "final")
     run = map_elites_run(seed, params=params, draw=draw, weights=weights,
                          standardisation=io.load_standardisation(standardisation))

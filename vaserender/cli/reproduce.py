@@ -7,7 +7,6 @@ from pathlib import Path
 
 import click
 
-from vaserender.errors import ParameterError
 from vaserender.cli.outputs import check_sheets_folder, write_sheets
 from vaserender.cli.common import UsageError, int_list
 
@@ -38,13 +37,10 @@ def reproduce(seeds: str | None, quick: bool, output: Path | None, sheets: Path 
     if output is not None and output.suffix != ".json":
         raise UsageError(f"-o {output}: the report is JSON; give a name ending in .json")
     seed_list = None if seeds is None else int_list(seeds, "--seeds")
-    try:
-        if quick:
-            params = FidelityParams.quick_run(seed_list)
-        else:
-            params = FidelityParams() if seed_list is None else FidelityParams(seeds=seed_list)
-    except ParameterError as err:
-        raise UsageError(str(err)) from None
+    if quick:
+        params = FidelityParams.quick_run(seed_list)
+    else:
+        params = FidelityParams() if seed_list is None else FidelityParams(seeds=seed_list)
     if sheets is not None:
         check_sheets_folder(sheets)
     result = measure(params)

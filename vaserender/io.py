@@ -525,7 +525,7 @@ def staged_files(folder: str | os.PathLike, *, within: bool = False) -> Iterator
             try:
                 os.replace(item, folder / item.name)
             except OSError as err:
-                raise OSError(err.errno, err.strerror, str(folder / item.name)) from None
+                raise _renamed(err, folder / item.name) from None
         moved = True
         fsync_dir(folder)
         fsync_dir(folder.parent)

@@ -154,11 +154,13 @@ def commit_item(root: Path, result: dict[str, Any]) -> dict[str, Any]:
     """Move a finished item's staged files into ``root`` and write its sidecar (which marks
     it done); returns the sidecar. Only the build that holds ``root`` calls this."""
     stage = inside(root, result["stage"])
+    folders = set()
     for rel in result["files"]:
         target = inside(root, rel)
         target.parent.mkdir(parents=True, exist_ok=True)
         os.replace(stage / rel, target)
-    for folder in sorted({inside(root, rel).parent for rel in result["files"]}):
+        folders.add(target.parent)
+    for folder in sorted(folders):
         fsync_dir(folder)
     shutil.rmtree(stage, ignore_errors=True)
     sidecar = {"index": result["index"], "vase_id": result["vase_id"], "files": result["files"]}

@@ -492,7 +492,7 @@ def test_denoised_standard_is_not_blotchy():
     studio, index, size, _, preset, seed = render_refs.DENOISE_CASE
     vases = render_refs.case_genotypes()
     standard = load_quality(preset)
-    old = dataclasses.replace(standard, sampler="independent", spp=1)
+    old = dataclasses.replace(standard, sampler="independent", spp=1, backdrop_light="traced", outline_spp=0)
 
     def flip(quality):
         with Renderer(load_studio(studio), quality, size=size, threads=2) as r:

@@ -44,39 +44,29 @@ from vaserender.core.genotype import Genotypes, sample
 from vaserender.render.pipeline import RenderFunction, Vase, job_vases, render_to_files, renderer_function
 from vaserender.render.studio import SURVEY_FLIP, SURVEY_PSNR_DB, Quality, Studio, load_quality, load_studio
 
+#: Mitsuba's path tracer with a separate guide pass (the presets before the plate path tracer).
+_TRACED = dict(backdrop_light="traced", outline_spp=0)
 #: (label, overrides of the standard preset) tried when ``candidates`` is on.
 CANDIDATES: list[tuple[str, dict[str, Any]]] = [
-    ("orthogonal 4 spp, depth 6",
-     dict(sampler="orthogonal", spp=4, denoise="none", max_depth=6)),
-    ("orthogonal 25 spp, depth 6",
-     dict(sampler="orthogonal", spp=25, denoise="none", max_depth=6)),
-    ("independent 1 spp + OIDN fast, no guides, depth 6",
-     dict(sampler="independent", spp=1, denoise="fast", guide_spp=0, max_depth=6)),
-    ("independent 1 spp + OIDN fast, guides 1 spp, depth 4",
-     dict(sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=4)),
-    ("independent 1 spp + OIDN fast, guides 1 spp, depth 6",
-     dict(sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=6)),
-    ("independent 1 spp + OIDN fast, guides 4 spp, depth 6",
-     dict(sampler="independent", spp=1, denoise="fast", guide_spp=4, max_depth=6)),
-    ("independent 1 spp + OIDN high, guides 1 spp, depth 6",
-     dict(sampler="independent", spp=1, denoise="high", guide_spp=1, max_depth=6)),
-    ("independent 2 spp + OIDN fast, guides 1 spp, depth 6",
-     dict(sampler="independent", spp=2, denoise="fast", guide_spp=1, max_depth=6)),
-    ("orthogonal 4 spp + OIDN fast, guides 4 spp, depth 6",
-     dict(sampler="orthogonal", spp=4, denoise="fast", guide_spp=4, max_depth=6)),
-    ("orthogonal 4 spp + OIDN high, guides 4 spp, depth 6",
-     dict(sampler="orthogonal", spp=4, denoise="high", guide_spp=4, max_depth=6)),
-    ("orthogonal 9 spp + OIDN high, guides 16 spp, depth 6",
-     dict(sampler="orthogonal", spp=9, denoise="high", guide_spp=16, max_depth=6)),
-    ("orthogonal 25 spp + OIDN high, guides 16 spp, depth 6",
-     dict(sampler="orthogonal", spp=25, denoise="high", guide_spp=16, max_depth=6)),
-    ("orthogonal 49 spp + OIDN high, guides 16 spp, depth 8",
-     dict(sampler="orthogonal", spp=49, denoise="high", guide_spp=16, max_depth=8)),
-    ("orthogonal 121 spp + OIDN high, guides 16 spp, depth 8",
-     dict(sampler="orthogonal", spp=121, denoise="high", guide_spp=16, max_depth=8)),
-    ("multijitter 4 spp + OIDN fast, guides 4 spp, depth 6", dict(spp=4)),
-    ("multijitter 6 spp + OIDN fast, guides 4 spp, depth 6", dict(spp=6)),
-    ("multijitter 8 spp + OIDN fast, guides 4 spp, depth 6", dict(spp=8)),
+    ("traced: orthogonal 25 spp, depth 6",
+     dict(_TRACED, sampler="orthogonal", spp=25, denoise="none", max_depth=6)),
+    ("traced: independent 1 spp + OIDN fast, guides 1 spp, depth 6",
+     dict(_TRACED, sampler="independent", spp=1, denoise="fast", guide_spp=1, max_depth=6)),
+    ("traced: independent 1 spp + OIDN fast, guides 4 spp, depth 6",
+     dict(_TRACED, sampler="independent", spp=1, denoise="fast", guide_spp=4, max_depth=6)),
+    ("traced: orthogonal 4 spp + OIDN fast, guides 4 spp, depth 6",
+     dict(_TRACED, sampler="orthogonal", spp=4, denoise="fast", guide_spp=4, max_depth=6)),
+    ("traced: orthogonal 9 spp + OIDN high, guides 16 spp, depth 6",
+     dict(_TRACED, sampler="orthogonal", spp=9, denoise="high", guide_spp=16, max_depth=6)),
+    ("traced: multijitter 4 spp + OIDN fast, guides 4 spp, depth 6", dict(_TRACED, spp=4)),
+    ("traced: multijitter 6 spp + OIDN fast, guides 4 spp, depth 6 (the former standard)", dict(_TRACED, spp=6)),
+    ("plate: multijitter 1 spp + OIDN fast, no outline pass", dict(spp=1, outline_spp=0)),
+    ("plate: multijitter 1 spp + OIDN fast, outline 16 spp", dict(spp=1, outline_spp=16)),
+    ("plate: multijitter 2 spp + OIDN fast, no outline pass", dict(spp=2, outline_spp=0)),
+    ("plate: multijitter 2 spp + OIDN fast, outline 16 spp", dict(spp=2, outline_spp=16)),
+    ("plate: multijitter 2 spp + OIDN fast, outline 32 spp", dict(spp=2, outline_spp=32)),
+    ("plate: multijitter 3 spp + OIDN fast, outline 16 spp", dict(spp=3, outline_spp=16)),
+    ("plate: multijitter 4 spp + OIDN fast, outline 16 spp", dict(spp=4, outline_spp=16)),
 ]
 
 
@@ -138,6 +128,7 @@ def reference_image(
     # aov_spp too: a flat studio's image is its coverage pass.
     quality = dataclasses.replace(load_quality("standard"), name="reference", sampler="independent",
                                   spp=pass_spp, aov_spp=pass_spp, denoise="none", max_depth=max_depth, rr_depth=5,
+                                  backdrop_light="traced",
                                   segments=REFERENCE_SEGMENTS, subdivisions=REFERENCE_SUBDIVISIONS)
     sums = np.zeros((2, size, size, 4), np.float64)
     with Renderer(studio, quality, size=size, threads=threads) as r:

@@ -1,6 +1,7 @@
 """Studio rendering with Mitsuba 3 on the CPU (``llvm_ad_rgb``).
 
-This is the only module of vaserender that imports Mitsuba and Dr.Jit.
+This is the only module of vaserender that imports Mitsuba and Dr.Jit (it hands them
+to :mod:`vaserender.render.plate_path`, which defines an integrator).
 
 A :class:`Renderer` is long-lived: it builds the scenes of one studio and quality
 preset once, then renders vase after vase by replacing the mesh's vertices, normals
@@ -10,10 +11,15 @@ kernel is recompiled between images (the kernels only see the mesh through buffe
 Each image takes up to three passes:
 
 * the **beauty pass**: a path tracer (depth from the quality preset) through the
-  studio's lights, backdrop and material;
-* with denoising, the **guide pass**: the same scene seen by a bare ``aov``
-  integrator (its own sensor, ``guide_spp`` multijitter samples) for the albedo and
-  normal guides of Intel Open Image Denoise, noise-free and anti-aliased. It costs
+  studio's lights, backdrop and material. In a cyclorama studio with
+  ``backdrop_light = "plate"`` it is the plate path tracer
+  (:mod:`~vaserender.render.plate_path`): camera samples on the backdrop take a
+  plate of the empty studio (rendered once per renderer), less the vase's shadow
+  and plus the light it throws back; it gives the denoiser's guides itself, and an
+  **outline pass** adds ``outline_spp`` samples to the pixels along the vase's outline;
+* with denoising and Mitsuba's path tracer, the **guide pass**: the same scene seen
+  by a bare ``aov`` integrator (its own sensor, ``guide_spp`` multijitter samples) for
+  the albedo and normal guides of Intel Open Image Denoise, noise-free and anti-aliased. It costs
   a fraction of a path-traced sample;
   wrapping the path tracer in an ``aov`` integrator instead made Mitsuba 3.9 launch
   two path-tracing kernels per image, which doubled the beauty pass;
@@ -284,6 +290,66 @@ def emitter_weight(light: Any, target: np.ndarray) -> float:
     return lum * light.intensity * light.size[0] * light.size[1] * facing / max(d2, 1e-6)
 
 
+def vase_bounds(vertices: np.ndarray) -> tuple[float, float, float]:
+    """The upright cylinder about the z axis that holds a mesh: ``(radius, z0, z1)``,
+    padded a little (``vertices``: ``(V, 3)`` model units). The triangles lie within
+    their vertices' radius, so nothing of the vase is outside."""
+    v = np.asarray(vertices, np.float64)
+    radius = float(np.sqrt(np.max(v[:, 0] ** 2 + v[:, 1] ** 2)))
+    pad = 1e-3 * max(radius, float(np.ptp(v[:, 2])), 1.0)
+    return radius + pad, float(v[:, 2].min()) - pad, float(v[:, 2].max()) + pad
+
+
+def resize_linear(image: np.ndarray, size: int | tuple[int, int]) -> np.ndarray:
+    """``(h, w, c)`` resampled to ``size`` (a side, or ``(height, width)``) by linear
+    interpolation between pixel centres, edges held; the image itself when it already
+    has that size."""
+    h, w = image.shape[:2]
+    out_h, out_w = (size, size) if isinstance(size, int) else size
+    if (h, w) == (out_h, out_w):
+        return np.ascontiguousarray(image, np.float32)
+    out = image.astype(np.float32)
+    for axis, n, m in ((0, h, out_h), (1, w, out_w)):
+        x = np.clip((np.arange(m) + 0.5) * n / m - 0.5, 0.0, n - 1.0)
+        lo = np.floor(x).astype(int)
+        hi = np.minimum(lo + 1, n - 1)
+        t = (x - lo).astype(np.float32).reshape((-1, 1, 1) if axis == 0 else (1, -1, 1))
+        out = np.take(out, lo, axis) * (1.0 - t) + np.take(out, hi, axis) * t
+    return out
+
+
+#: Pixels whose samples' mean normal is shorter than this take the outline pass.
+OUTLINE_NORMAL = 0.95
+#: Width of the blur of the vase's bounce light on the backdrop, as a share of the image side.
+BOUNCE_SIGMA = 1.0 / 64.0
+
+
+def smooth_over(values: np.ndarray, share: np.ndarray, *, sigma: float) -> np.ndarray:
+    """``values`` ``(h, w, c)``, each pixel's sum over its samples of a quantity that only
+    a ``share`` ``(h, w)`` of them carry, blurred over those samples alone (a Gaussian
+    of ``sigma`` px normalised by the blurred share) and given back in the same units.
+
+    The blur runs on blocks of about ``sigma / 2`` px and is interpolated back (the result
+    is smooth at that scale anyway): a full-size blur cost 0.09 s at 512 px.
+    """
+    from PIL import Image
+    from scipy.ndimage import gaussian_filter
+
+    h, w = share.shape
+    if sigma <= 0.0:
+        return values
+    k = max(1, int(sigma // 2))
+    planes = [np.ascontiguousarray(values[..., i], np.float32) for i in range(values.shape[-1])]
+    planes.append(np.ascontiguousarray(share, np.float32))
+    pooled = np.stack([np.asarray(Image.fromarray(p).reduce(k)) for p in planes], -1)
+    pooled = gaussian_filter(pooled, (sigma / k, sigma / k, 0.0), mode="nearest", truncate=3.0)
+    den = pooled[..., -1:]
+    mean = np.where(den > 1e-6, pooled[..., :-1] / np.maximum(den, 1e-6), 0.0).astype(np.float32)
+    up = np.stack([np.asarray(Image.fromarray(np.ascontiguousarray(mean[..., i])).resize(
+        (w, h), Image.Resampling.BILINEAR)) for i in range(mean.shape[-1])], -1)
+    return up * share[..., None]
+
+
 def camera_origin(studio: Studio) -> tuple[np.ndarray, np.ndarray]:
     """Camera position and target on the vase axis."""
     cam = studio.camera
@@ -395,11 +461,16 @@ def _backdrop_mesh(mi: Any, studio: Studio) -> Any:
 
 def beauty_scene_dict(
     mi: Any, studio: Studio, *, size: int, sampler: str, spp: int, max_depth: int, vase: Any, rr_depth: int = 5,
+    integrator: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The studio's beauty-pass scene as a Mitsuba dict (``vase`` is a mesh object)."""
+    """The studio's beauty-pass scene as a Mitsuba dict (``vase`` is a mesh object).
+
+    ``integrator``: another integrator than Mitsuba's path tracer (the plate path tracer).
+    """
     scene: dict[str, Any] = {
         "type": "scene",
-        "integrator": {"type": "path", "max_depth": max_depth, "rr_depth": rr_depth, "hide_emitters": True},
+        "integrator": integrator or {"type": "path", "max_depth": max_depth, "rr_depth": rr_depth,
+                                     "hide_emitters": True},
         "sensor": _sensor_dict(mi, studio, size, sampler, spp),
         "vase": vase,
     }
@@ -550,16 +621,24 @@ class Renderer:
         )
         self._aov_params = mi.traverse(self._aov_scene)
         self._scene = None
+        # The plate path tracer (its own guides, the outline pass) and, for a backdrop
+        # that is geometry, its plate (the empty studio, rendered at the first image).
+        self.plate_path = studio.shaded and quality.backdrop_light == "plate"
+        self.plate = self.plate_path and studio.backdrop.type == "cyclorama"
+        self._plate: np.ndarray | None = None
         if studio.shaded:
             self._mesh = _placeholder_mesh(mi, "vase", vase_bsdf)
             self._scene = mi.load_dict(
                 beauty_scene_dict(
                     mi, studio, size=size, sampler=quality.sampler, spp=self.spp,
                     max_depth=quality.max_depth, rr_depth=quality.rr_depth, vase=self._mesh,
+                    integrator=self._plate_integrator_dict() if self.plate_path else None,
                 )
             )
             self._params = mi.traverse(self._scene)
-            if self._denoiser is not None and quality.guide_spp > 0:
+            if self.plate_path:
+                self._scene.integrator().vase = mi.ShapePtr(self._mesh)
+            if self._denoiser is not None and quality.guide_spp > 0 and not self.plate_path:
                 # Stratified (multijitter) samples anti-alias the guides' edges at a few spp.
                 self._guide_sensor = mi.load_dict(_sensor_dict(mi, studio, size, "multijitter", quality.guide_spp))
                 # AOVs alone, without a nested integrator: a third of the cost of one
@@ -576,6 +655,8 @@ class Renderer:
         """
         s = self.quality.settings()
         s.update(spp=self.spp, denoise=self.denoise, size=self.size, mesh_kind=self.mesh_kind, filter="box")
+        if not self.plate_path:
+            s.update(backdrop_light="traced", outline_spp=0)
         return s
 
     def render(
@@ -615,8 +696,15 @@ class Renderer:
             rgb = np.asarray(st.material.colour, np.float32) * mask[..., None]
         else:
             self._set_mesh(self._params, arrays)
+            if self.plate_path:
+                self._scene.integrator().set_bounds(*vase_bounds(arrays.vertices))
             out = np.array(mi.render(self._scene, seed=seed), dtype=np.float32)
+            if self.plate_path and self.quality.outline_spp:
+                self._refine_outline(out, seed)
             rgb = out[..., :3]
+            if self.plate:
+                # Channel 4: the share of each pixel's samples that took the backdrop rule.
+                rgb = rgb + out[..., 4:5] * self.plate_image()
             # Without backdrop geometry (and with emitters hidden) alpha is the vase's coverage.
             mask = out[..., 3]
             gain = np.float32(2.0 ** st.exposure)
@@ -624,7 +712,13 @@ class Renderer:
                 if opaque_plain:
                     rgb = rgb + (1.0 - mask[..., None]) * (backdrop / gain)
                     composited = True
-                if self._denoiser.guides:
+                if self._denoiser.guides and self.plate_path:
+                    # The plate path tracer's own camera hits give the guides (channels 8-13).
+                    albedo = out[..., 8:11]
+                    if opaque_plain:
+                        albedo = albedo + (1.0 - mask[..., None]) * backdrop
+                    rgb = self._denoiser(rgb, albedo, out[..., 11:14])
+                elif self._denoiser.guides:
                     # Channels: albedo(3) normal(3).
                     g = np.array(
                         mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator,
@@ -637,6 +731,10 @@ class Renderer:
                     rgb = self._denoiser(rgb, albedo, g[..., 3:6])
                 else:
                     rgb = self._denoiser(rgb)
+            if self.plate:
+                # The light the vase throws on the backdrop comes from few rays: it is
+                # smooth but spiky, and the denoiser would take it for fireflies.
+                rgb = rgb + smooth_over(out[..., 5:8], out[..., 4], sigma=BOUNCE_SIGMA * self.size)
             rgb = rgb * gain
         rgba = np.empty(mask.shape + (4,), np.float32)
         if st.backdrop.type == "plain" and not opaque_plain:
@@ -675,7 +773,73 @@ class Renderer:
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
+    def plate_image(self) -> np.ndarray:
+        """``(size, size, 3)`` linear RGB (before exposure): the empty studio, rendered once
+        (``PLATE_SPP`` samples, fixed seed) at up to ``PLATE_SIZE`` px and interpolated
+        to the image (it is smooth)."""
+        if self._plate is None:
+            from vaserender.render import plate_path
+
+            mi = self._mi
+            side = min(self.size, plate_path.PLATE_SIZE)
+            empty = _placeholder_mesh(mi, "vase", _vase_bsdf(self.studio))
+            scene = mi.load_dict(beauty_scene_dict(
+                mi, self.studio, size=side, sampler="independent", spp=plate_path.PLATE_SPP,
+                max_depth=self.quality.max_depth, vase=empty,
+                integrator=self._plate_integrator_dict(rr_depth=5, backdrop_rule=False),
+            ))
+            scene.integrator().vase = mi.ShapePtr(empty)
+            plate = np.array(mi.render(scene, seed=plate_path.PLATE_SEED), dtype=np.float32)[..., :3]
+            self._plate = resize_linear(plate, self.size)
+        return self._plate
+
     # ---------------------------------------------------------------- internals
+
+    def _refine_outline(self, out: np.ndarray, seed: int) -> None:
+        """Average ``outline_spp`` more samples into the pixels of ``out`` (``(h, w, C)``, the
+        plate path tracer's film) along the vase's outline: those whose samples hit both
+        the vase and the backdrop, and their four neighbours. The outline held 40 % of
+        the error in 1 % of the pixels; a fixed thread count and a sum in NumPy keep
+        the result the same from run to run."""
+        mi, dr = self._mi, self._dr
+        far, hit = out[..., 4], out[..., 3]
+        # Samples that disagree: on the vase and the backdrop (or nothing, on a plain
+        # backdrop), or on faces turned apart (the lip of the mouth, a ray through a
+        # crack between triangles).
+        turned = (hit == 1.0) & (np.linalg.norm(out[..., 11:14], axis=-1) < OUTLINE_NORMAL)
+        mixed = ((far > 0.0) & (far < 1.0)) | ((hit > 0.0) & (hit < 1.0)) | turned
+        edge = mixed.copy()
+        edge[1:] |= mixed[:-1]
+        edge[:-1] |= mixed[1:]
+        edge[:, 1:] |= mixed[:, :-1]
+        edge[:, :-1] |= mixed[:, 1:]
+        ys, xs = np.nonzero(edge)
+        n, k = len(ys), self.quality.outline_spp
+        if n == 0:
+            return
+        sampler = mi.load_dict({"type": "independent", "sample_count": k})
+        sampler.seed((seed ^ 0x6A09E667) & 0xFFFFFFFF, n * k)
+        pixel = dr.arange(mi.UInt32, n * k) // dr.opaque(mi.UInt32, k)
+        x = dr.gather(mi.UInt32, mi.UInt32(xs.astype(np.uint32)), pixel)
+        y = dr.gather(mi.UInt32, mi.UInt32(ys.astype(np.uint32)), pixel)
+        pos = (mi.Vector2f(mi.Float(x), mi.Float(y)) + sampler.next_2d()) * dr.opaque(mi.Float, 1.0 / self.size)
+        sensor = self._scene.sensors()[0]
+        ray, _ = sensor.sample_ray_differential(0.0, 0.0, pos, mi.Point2f(0.5))
+        L, valid, aovs = self._scene.integrator().sample(self._scene, sampler, ray, None, mi.Bool(True))
+        channels = [L.x, L.y, L.z, dr.select(valid, 1.0, 0.0), *aovs]
+        for c in channels:
+            dr.schedule(c)
+        dr.eval()
+        samples = np.stack([np.asarray(c, np.float32) for c in channels], -1).reshape(n, k, -1)
+        spp = self.spp
+        out[ys, xs] = (out[ys, xs] * spp + samples.sum(1)) / (spp + k)
+
+    def _plate_integrator_dict(self, *, rr_depth: int | None = None, backdrop_rule: bool = True) -> dict[str, Any]:
+        from vaserender.render import plate_path
+
+        plate_path.register(self._mi, self._dr)
+        return {"type": plate_path.PLUGIN, "max_depth": self.quality.max_depth,
+                "rr_depth": self.quality.rr_depth if rr_depth is None else rr_depth, "backdrop_rule": backdrop_rule}
 
     def _set_mesh(self, params: Any, arrays: MeshArrays) -> None:
         mi = self._mi

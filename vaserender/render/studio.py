@@ -40,6 +40,8 @@ BACKDROPS = ("cyclorama", "plain")
 ALPHAS = ("opaque", "object")
 SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 DENOISE = ("none", "fast", "balanced", "high")
+#: How camera samples that land on a cyclorama get their light (see vaserender.render.plate_path).
+BACKDROP_LIGHTS = ("traced", "plate")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -156,6 +158,12 @@ class Quality:
         flip_measured: its mean ꟻLIP against the reference at 512 px (0 if never measured).
         min_size: the smallest image side (px) at which the preset stays clean; below
             it the denoiser has too few pixels and the picture dissolves into blotches.
+        backdrop_light: ``traced``, a full path for every camera sample (references), or
+            ``plate``: on a cyclorama, a camera sample on the backdrop takes its light
+            from a plate of the empty studio, less the vase's shadow and plus the light
+            the vase throws back (:mod:`vaserender.render.plate_path`).
+        outline_spp: with the plate, samples per pixel added along the vase's outline
+            (0: none).
     """
 
     name: str
@@ -172,6 +180,8 @@ class Quality:
     psnr_measured: float = 0.0
     flip_measured: float = 0.0
     min_size: int = 8
+    backdrop_light: str = "traced"
+    outline_spp: int = 0
 
     def settings(self) -> dict[str, Any]:
         return asdict(self)
@@ -481,6 +491,8 @@ def load_qualities(path: str | os.PathLike | None = None) -> dict[str, Quality]:
             psnr_measured=r.number("psnr_measured", 0.0, low=0.0, high=200.0),
             flip_measured=r.number("flip_measured", 0.0, low=0.0, high=1.0),
             min_size=r.integer("min_size", 8, low=1, high=1 << 16),
+            backdrop_light=r.choice("backdrop_light", BACKDROP_LIGHTS, "traced"),
+            outline_spp=r.integer("outline_spp", 0, low=0, high=1 << 12),
         )
         r.finish()
         if out[name].sampler == "orthogonal":
@@ -509,6 +521,7 @@ def load_quality(name: str, path: str | os.PathLike | None = None) -> Quality:
 
 
 __all__ = [
+    "BACKDROP_LIGHTS",
     "Backdrop",
     "Camera",
     "Light",

@@ -154,22 +154,28 @@ def catalogue_plate():
         yield r
 
 
-def test_the_outline_pass_touches_the_outline_only(catalogue_plate):
-    """Extra samples go to the pixels whose samples disagree (vase and backdrop, or
-    faces turned apart) and their neighbours; every other pixel is left as it was."""
+def _film_before_and_after_the_outline_pass(r) -> tuple[np.ndarray, np.ndarray]:
+    """The plate path tracer's raw film of one vase, and the same after the outline pass."""
     import mitsuba as mi
 
     from vaserender.render.mitsuba import vase_bounds, vase_mesh
 
-    r = catalogue_plate
     q = r.quality
-    assert r.plate and q.outline_spp > 0
     arrays = vase_mesh(sample(np.random.default_rng(2), 1), 0, segments=q.segments, subdivisions=q.subdivisions)
     r._set_mesh(r._params, arrays)
     r._scene.integrator().set_bounds(*vase_bounds(arrays.vertices))
     out = np.array(mi.render(r._scene, seed=1), dtype=np.float32)
     refined = out.copy()
     r._refine_outline(refined, 1)
+    return out, refined
+
+
+def test_the_outline_pass_touches_the_outline_only(catalogue_plate):
+    """Extra samples go to the pixels whose samples disagree (vase and backdrop, or
+    faces turned apart) and their neighbours; every other pixel is left as it was."""
+    r = catalogue_plate
+    assert r.plate and r.quality.outline_spp > 0
+    out, refined = _film_before_and_after_the_outline_pass(r)
     changed = np.any(refined != out, axis=-1)
     far = out[..., 4]
     assert np.all(out[..., 3] == 1.0)  # the sweep fills the frame
@@ -207,18 +213,10 @@ def test_settings_record_how_the_backdrop_was_lit():
 
 def test_on_a_plain_backdrop_the_outline_pass_leaves_the_background_alone():
     """Rays that miss everything have no normal: only the vase's edge is refined."""
-    import mitsuba as mi
-
-    from vaserender.render.mitsuba import Renderer, vase_bounds, vase_mesh
+    from vaserender.render.mitsuba import Renderer
 
     with Renderer(load_studio("thesis"), load_quality("standard"), size=32, threads=2) as r:
-        q = r.quality
-        arrays = vase_mesh(sample(np.random.default_rng(2), 1), 0, segments=q.segments, subdivisions=q.subdivisions)
-        r._set_mesh(r._params, arrays)
-        r._scene.integrator().set_bounds(*vase_bounds(arrays.vertices))
-        out = np.array(mi.render(r._scene, seed=1), dtype=np.float32)
-        refined = out.copy()
-        r._refine_outline(refined, 1)
+        out, refined = _film_before_and_after_the_outline_pass(r)
     changed = np.any(refined != out, axis=-1)
     hit = out[..., 3]
     edge = (hit > 0) & (hit < 1)

@@ -128,7 +128,7 @@ def test_items_of_a_small_known_job_are_frozen(tmp_path):
                                 f"aov/{vid}_upright.exr", f"aov/{vid}_inverted.exr"])
         for i, (vid, split, seeds) in enumerate(names)
     ]
-    assert spec.hash == "bdf73e99dd2dfa2d"  # covers the catalogue studio and the preset (studio_sha256)
+    assert spec.hash == "f9410327951931a1"  # covers the catalogue studio and the preset (studio_sha256)
 
 
 # ----------------------------------------------------------------- folders written by older versions

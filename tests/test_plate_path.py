@@ -154,8 +154,9 @@ def catalogue_plate():
         yield r
 
 
-def _film_before_and_after_the_outline_pass(r) -> tuple[np.ndarray, np.ndarray]:
-    """The plate path tracer's raw film of one vase, and the same after the outline pass."""
+def _film_before_and_after_the_outline_pass(r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plate path tracer's raw film of one vase, the same after the outline pass, and
+    the pixels that pass chose."""
     import mitsuba as mi
 
     from vaserender.render.mitsuba import vase_bounds, vase_mesh
@@ -166,28 +167,40 @@ def _film_before_and_after_the_outline_pass(r) -> tuple[np.ndarray, np.ndarray]:
     r._scene.integrator().set_bounds(*vase_bounds(arrays.vertices))
     out = np.array(mi.render(r._scene, seed=1), dtype=np.float32)
     refined = out.copy()
-    r._refine_outline(refined, 1)
-    return out, refined
+    chosen = r._refine_outline(refined, 1)
+    return out, refined, chosen
+
+
+def _within(mask: np.ndarray, px: int) -> np.ndarray:
+    from scipy.ndimage import binary_dilation
+
+    return binary_dilation(mask, structure=np.ones((3, 3), bool), iterations=px)
+
+
+def _coverage_steps(side: np.ndarray) -> np.ndarray:
+    """Pixels whose samples split on ``side`` (a per-pixel share in [0, 1]) or whose
+    neighbour's share is on the other side of one half."""
+    steps = (side > 0) & (side < 1)
+    steps[:, 1:] |= np.abs(np.diff(side, axis=1)) > 0.5
+    steps[1:] |= np.abs(np.diff(side, axis=0)) > 0.5
+    return steps
 
 
 def test_the_outline_pass_touches_the_outline_only(catalogue_plate):
     """Extra samples go to the pixels whose samples disagree (vase and backdrop, or
-    faces turned apart) and their neighbours; every other pixel is left as it was."""
+    faces turned apart), at and next to them; every other pixel is left as it was."""
     r = catalogue_plate
     assert r.plate and r.quality.outline_spp > 0
-    out, refined = _film_before_and_after_the_outline_pass(r)
+    out, refined, chosen = _film_before_and_after_the_outline_pass(r)
     changed = np.any(refined != out, axis=-1)
-    far = out[..., 4]
+    assert not np.any(changed & ~chosen)
     assert np.all(out[..., 3] == 1.0)  # the sweep fills the frame
-    mixed = ((far > 0) & (far < 1)) | (np.linalg.norm(out[..., 11:14], axis=-1) < 0.95)
-    grown = mixed.copy()
-    grown[1:] |= mixed[:-1]
-    grown[:-1] |= mixed[1:]
-    grown[:, 1:] |= mixed[:, :-1]
-    grown[:, :-1] |= mixed[:, 1:]
-    assert changed.any() and mixed.any()
-    assert not np.any(changed & ~grown)
-    # The outline pixels' share of backdrop samples moves towards the vase's coverage.
+    split = (out[..., 4] > 0) & (out[..., 4] < 1)
+    turned = np.linalg.norm(out[..., 11:14], axis=-1) < 0.95
+    assert split.any() and changed[split | turned].all()
+    assert not np.any(chosen & ~_within(_coverage_steps(out[..., 4]) | turned, 2))
+    assert chosen.sum() < 0.5 * chosen.size
+    # A share of backdrop samples stays a share.
     assert np.all((refined[..., 4] >= 0) & (refined[..., 4] <= 1))
 
 
@@ -216,12 +229,13 @@ def test_on_a_plain_backdrop_the_outline_pass_leaves_the_background_alone():
     from vaserender.render.mitsuba import Renderer
 
     with Renderer(load_studio("thesis"), load_quality("standard"), size=32, threads=2) as r:
-        out, refined = _film_before_and_after_the_outline_pass(r)
+        out, refined, chosen = _film_before_and_after_the_outline_pass(r)
     changed = np.any(refined != out, axis=-1)
+    assert not np.any(changed & ~chosen)
     hit = out[..., 3]
     edge = (hit > 0) & (hit < 1)
     assert edge.any() and changed[edge].all()
-    assert changed.sum() < 4 * edge.sum()
-    background = np.ones_like(edge)
-    background[1:-1, 1:-1] = (hit[:-2, 1:-1] == 0) & (hit[2:, 1:-1] == 0) & (hit[1:-1, :-2] == 0) & (hit[1:-1, 2:] == 0)
-    assert not np.any(changed & background & (hit == 0))
+    turned = (hit == 1) & (np.linalg.norm(out[..., 11:14], axis=-1) < 0.95)
+    assert not np.any(chosen & ~_within(_coverage_steps(hit) | turned, 2))
+    # Rays that miss have no normal, yet the empty background is not refined.
+    assert not np.any(chosen & ~_within(hit > 0, 2))

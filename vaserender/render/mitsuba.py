@@ -795,19 +795,25 @@ class Renderer:
 
     # ---------------------------------------------------------------- internals
 
-    def _refine_outline(self, out: np.ndarray, seed: int) -> None:
+    def _refine_outline(self, out: np.ndarray, seed: int) -> np.ndarray:
         """Average ``outline_spp`` more samples into the pixels of ``out`` (``(h, w, C)``, the
         plate path tracer's film) along the vase's outline: those whose samples hit both
         the vase and the backdrop, and their four neighbours. The outline held 40 % of
         the error in 1 % of the pixels; a fixed thread count and a sum in NumPy keep
-        the result the same from run to run."""
+        the result the same from run to run. Returns the ``(h, w)`` mask of the pixels refined."""
         mi, dr = self._mi, self._dr
         far, hit = out[..., 4], out[..., 3]
         # Samples that disagree: on the vase and the backdrop (or nothing, on a plain
         # backdrop), or on faces turned apart (the lip of the mouth, a ray through a
-        # crack between triangles).
+        # crack between triangles); and, at one sample per pixel, neighbours that do.
         turned = (hit == 1.0) & (np.linalg.norm(out[..., 11:14], axis=-1) < OUTLINE_NORMAL)
         mixed = ((far > 0.0) & (far < 1.0)) | ((hit > 0.0) & (hit < 1.0)) | turned
+        for side in (far, hit):
+            across, down = np.abs(np.diff(side, axis=1)) > 0.5, np.abs(np.diff(side, axis=0)) > 0.5
+            mixed[:, 1:] |= across
+            mixed[:, :-1] |= across
+            mixed[1:] |= down
+            mixed[:-1] |= down
         edge = mixed.copy()
         edge[1:] |= mixed[:-1]
         edge[:-1] |= mixed[1:]
@@ -816,7 +822,7 @@ class Renderer:
         ys, xs = np.nonzero(edge)
         n, k = len(ys), self.quality.outline_spp
         if n == 0:
-            return
+            return edge
         sampler = mi.load_dict({"type": "independent", "sample_count": k})
         sampler.seed((seed ^ 0x6A09E667) & 0xFFFFFFFF, n * k)
         pixel = dr.arange(mi.UInt32, n * k) // dr.opaque(mi.UInt32, k)
@@ -833,6 +839,7 @@ class Renderer:
         samples = np.stack([np.asarray(c, np.float32) for c in channels], -1).reshape(n, k, -1)
         spp = self.spp
         out[ys, xs] = (out[ys, xs] * spp + samples.sum(1)) / (spp + k)
+        return edge
 
     def _plate_integrator_dict(self, *, rr_depth: int | None = None, backdrop_rule: bool = True) -> dict[str, Any]:
         from vaserender.render import plate_path

@@ -108,9 +108,12 @@ def _region_means(image: np.ndarray, mask: np.ndarray) -> dict[str, float]:
 def test_the_backdrop_rule_agrees_with_mitsubas_path_tracer():
     """Plate, shadow and bounce together give the light of a full path: the vase, the
     floor beside it (its shadow and the light it throws back) and the rest of the
-    backdrop agree with Mitsuba's ``path`` integrator at 256 spp. Measured: +0.04 %,
-    -1.3 % and -0.1 %; without the bounce the floor reads -6.5 % and the backdrop
-    -1.5 %, without the shadow +22 % and +2.8 %."""
+    backdrop agree with Mitsuba's ``path`` integrator at 256 spp. Measured: +0.1 %,
+    +0.8 % and +0.2 % (what is left out, the vase's occlusion of the sweep's bounce
+    light, makes the plate a little bright). Without the bounce the floor reads -6.5 %
+    and the backdrop -1.5 %; without the shadow +24 % and +3.1 %; with the bounce's
+    paths cut at the backdrop after the vase, -1.2 %.
+    """
     from vaserender.render.mitsuba import Renderer
 
     studio = load_studio("catalogue")
@@ -123,7 +126,7 @@ def test_the_backdrop_rule_agrees_with_mitsubas_path_tracer():
             assert r.plate == (light == "plate")
             image = r.render(vases, 1, seed=2, aovs=True)
             means[light] = _region_means(image.rgba, image.aovs["mask"])
-    tolerance = {"vase": 0.01, "floor near the vase": 0.03, "backdrop": 0.0075}
+    tolerance = {"vase": 0.01, "floor near the vase": 0.011, "backdrop": 0.006}
     for region, traced in means["traced"].items():
         assert means["plate"][region] == pytest.approx(traced, rel=tolerance[region]), region
 

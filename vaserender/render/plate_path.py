@@ -163,8 +163,9 @@ def register(mi_module: Any, dr_module: Any) -> None:
 
             while dr.hint(active, label="vaserender plate path"):
                 si = pi.compute_surface_interaction(ray, shading)
-                # From the backdrop rule, only a ray that hit the vase counts.
-                keep = ~far | (si.shape == vase)
+                # The ray sent on by the backdrop rule counts only if it hit the vase;
+                # from there the path is traced in full.
+                keep = ~(far & (depth == 1)) | (si.shape == vase)
                 ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
                 # The camera hit sampled every light: there, a light's own pdf is the
                 # one to weigh against; later, the pdf of choosing it too.
@@ -172,7 +173,7 @@ def register(mi_module: Any, dr_module: Any) -> None:
                                    scene.pdf_emitter_direction(prev_si, ds, ~prev_delta))
                 emitted = throughput * mis_weight(prev_pdf, em_pdf) * ds.emitter.eval(si, prev_pdf > 0.0)
                 result += dr.select(~far, emitted, 0.0)
-                bounce += dr.select(far & keep & (depth > 1), emitted, 0.0)
+                bounce += dr.select(far & (depth > 1), emitted, 0.0)
 
                 active_next = (depth + 1 < self.max_depth) & si.is_valid() & keep
                 bsdf = si.bsdf(ray)

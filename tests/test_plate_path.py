@@ -32,7 +32,7 @@ def test_resize_linear_keeps_constants_and_ramps():
     inner = (new > centres[0]) & (new < centres[-1])
     assert np.allclose(up[5, inner], new[inner], atol=1e-6)
     assert np.allclose(up[:, 0], centres[0]) and np.allclose(up[:, -1], centres[-1])  # edges held
-    assert resize_linear(flat, (8, 8)) is not None and resize_linear(flat, (16, 4)).shape == (16, 4, 3)
+    assert np.array_equal(resize_linear(ramp, 8), ramp) and resize_linear(flat, (16, 4)).shape == (16, 4, 3)
 
 
 def test_smooth_over_averages_over_the_samples_that_carry_the_quantity():

@@ -301,21 +301,16 @@ def vase_bounds(vertices: np.ndarray) -> tuple[float, float, float]:
 
 
 def resize_linear(image: np.ndarray, size: int | tuple[int, int]) -> np.ndarray:
-    """``(h, w, c)`` resampled to ``size`` (a side, or ``(height, width)``) by linear
-    interpolation between pixel centres, edges held; the image itself when it already
-    has that size."""
-    h, w = image.shape[:2]
+    """``(h, w, c)`` float resampled to ``size`` (a side, or ``(height, width)``) by linear
+    interpolation between pixel centres, edges held (Pillow's bilinear filter, plane by
+    plane); the image itself when it already has that size."""
+    from PIL import Image
+
     out_h, out_w = (size, size) if isinstance(size, int) else size
-    if (h, w) == (out_h, out_w):
+    if image.shape[:2] == (out_h, out_w):
         return np.ascontiguousarray(image, np.float32)
-    out = image.astype(np.float32)
-    for axis, n, m in ((0, h, out_h), (1, w, out_w)):
-        x = np.clip((np.arange(m) + 0.5) * n / m - 0.5, 0.0, n - 1.0)
-        lo = np.floor(x).astype(int)
-        hi = np.minimum(lo + 1, n - 1)
-        t = (x - lo).astype(np.float32).reshape((-1, 1, 1) if axis == 0 else (1, -1, 1))
-        out = np.take(out, lo, axis) * (1.0 - t) + np.take(out, hi, axis) * t
-    return out
+    return np.stack([np.asarray(Image.fromarray(np.ascontiguousarray(image[..., i], np.float32)).resize(
+        (out_w, out_h), Image.Resampling.BILINEAR)) for i in range(image.shape[-1])], -1)
 
 
 #: Pixels whose samples' mean normal is shorter than this take the outline pass.
@@ -344,10 +339,8 @@ def smooth_over(values: np.ndarray, share: np.ndarray, *, sigma: float) -> np.nd
     pooled = np.stack([np.asarray(Image.fromarray(p).reduce(k)) for p in planes], -1)
     pooled = gaussian_filter(pooled, (sigma / k, sigma / k, 0.0), mode="nearest", truncate=3.0)
     den = pooled[..., -1:]
-    mean = np.where(den > 1e-6, pooled[..., :-1] / np.maximum(den, 1e-6), 0.0).astype(np.float32)
-    up = np.stack([np.asarray(Image.fromarray(np.ascontiguousarray(mean[..., i])).resize(
-        (w, h), Image.Resampling.BILINEAR)) for i in range(mean.shape[-1])], -1)
-    return up * share[..., None]
+    mean = np.where(den > 1e-6, pooled[..., :-1] / np.maximum(den, 1e-6), 0.0)
+    return resize_linear(mean, (h, w)) * share[..., None]
 
 
 def camera_origin(studio: Studio) -> tuple[np.ndarray, np.ndarray]:
@@ -638,6 +631,7 @@ class Renderer:
             self._params = mi.traverse(self._scene)
             if self.plate_path:
                 self._scene.integrator().vase = mi.ShapePtr(self._mesh)
+                self._outline_sampler = mi.load_dict({"type": "independent", "sample_count": max(quality.outline_spp, 1)})
             if self._denoiser is not None and quality.guide_spp > 0 and not self.plate_path:
                 # Stratified (multijitter) samples anti-alias the guides' edges at a few spp.
                 self._guide_sensor = mi.load_dict(_sensor_dict(mi, studio, size, "multijitter", quality.guide_spp))
@@ -712,23 +706,21 @@ class Renderer:
                 if opaque_plain:
                     rgb = rgb + (1.0 - mask[..., None]) * (backdrop / gain)
                     composited = True
-                if self._denoiser.guides and self.plate_path:
-                    # The plate path tracer's own camera hits give the guides (channels 8-13).
-                    albedo = out[..., 8:11]
+                if self._denoiser.guides:
+                    if self.plate_path:
+                        # The plate path tracer's own camera hits (channels 8-13).
+                        albedo, normal = out[..., 8:11], out[..., 11:14]
+                    else:
+                        # A guide pass; channels: albedo(3) normal(3).
+                        g = np.array(
+                            mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator,
+                                      seed=seed),
+                            dtype=np.float32,
+                        )
+                        albedo, normal = g[..., 0:3], g[..., 3:6]
                     if opaque_plain:
                         albedo = albedo + (1.0 - mask[..., None]) * backdrop
-                    rgb = self._denoiser(rgb, albedo, out[..., 11:14])
-                elif self._denoiser.guides:
-                    # Channels: albedo(3) normal(3).
-                    g = np.array(
-                        mi.render(self._scene, sensor=self._guide_sensor, integrator=self._guide_integrator,
-                                  seed=seed),
-                        dtype=np.float32,
-                    )
-                    albedo = g[..., 0:3]
-                    if opaque_plain:
-                        albedo = albedo + (1.0 - mask[..., None]) * backdrop
-                    rgb = self._denoiser(rgb, albedo, g[..., 3:6])
+                    rgb = self._denoiser(rgb, albedo, normal)
                 else:
                     rgb = self._denoiser(rgb)
             if self.plate:
@@ -801,6 +793,8 @@ class Renderer:
         the vase and the backdrop, and their four neighbours. The outline held 40 % of
         the error in 1 % of the pixels; a fixed thread count and a sum in NumPy keep
         the result the same from run to run. Returns the ``(h, w)`` mask of the pixels refined."""
+        from scipy.ndimage import binary_dilation
+
         mi, dr = self._mi, self._dr
         far, hit = out[..., 4], out[..., 3]
         # Samples that disagree: on the vase and the backdrop (or nothing, on a plain
@@ -814,16 +808,12 @@ class Renderer:
             mixed[:, :-1] |= across
             mixed[1:] |= down
             mixed[:-1] |= down
-        edge = mixed.copy()
-        edge[1:] |= mixed[:-1]
-        edge[:-1] |= mixed[1:]
-        edge[:, 1:] |= mixed[:, :-1]
-        edge[:, :-1] |= mixed[:, 1:]
+        edge = binary_dilation(mixed)  # and their four neighbours
         ys, xs = np.nonzero(edge)
         n, k = len(ys), self.quality.outline_spp
         if n == 0:
             return edge
-        sampler = mi.load_dict({"type": "independent", "sample_count": k})
+        sampler = self._outline_sampler
         sampler.seed((seed ^ 0x6A09E667) & 0xFFFFFFFF, n * k)
         pixel = dr.arange(mi.UInt32, n * k) // dr.opaque(mi.UInt32, k)
         x = dr.gather(mi.UInt32, mi.UInt32(xs.astype(np.uint32)), pixel)
